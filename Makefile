@@ -1,0 +1,32 @@
+# Two entry points, both documented in the README:
+#   make demo   set up .venv and run the main job on a built-in example
+#   make test   set up .venv and run the whole test suite
+# Downloads are cached under .cache/ (git-ignored), so a second run fetches nothing.
+
+PYTHON311 ?= $(shell command -v python3.11 2>/dev/null || pyenv which python3.11 2>/dev/null)
+VENV      := .venv
+PY        := $(VENV)/bin/python
+STAMP     := $(VENV)/.installed
+export PIP_CACHE_DIR := $(CURDIR)/.cache/pip
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+.PHONY: demo test venv clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements-dev.txt
+	@test -n "$(PYTHON311)" || { echo "error: Python 3.11 not found (pyenv install 3.11)"; exit 2; }
+	$(PYTHON311) -m venv $(VENV)
+	$(PY) -m pip install -q -r requirements-dev.txt
+	@touch $@
+
+demo: $(STAMP)
+	@mkdir -p build
+	$(PY) -m core example cube-with-hole --out build/cube_with_hole.ply
+	$(PY) -m core detect build/cube_with_hole.ply --out build/cube_with_hole_sharp.ply
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+clean:
+	rm -rf build dist .pytest_cache

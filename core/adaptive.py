@@ -1,0 +1,107 @@
+"""The local-adaptive refinement (paper §4.3).
+
+The first pass (flatness test and Gauss map clustering at σ low and k high)
+gives many candidates. Then, for each candidate whose neighbourhood holds at
+least ``candidate_share`` candidates, σ is raised by 10 % and k lowered by one,
+and the candidate and its candidate neighbours are tested again at those
+values; whoever fails is removed for good ("the final set of detected features
+is a subset of the feature candidates", §5). This repeats until no candidate's
+neighbourhood is that dense, or a bound is reached (σ_max, k_min, iterations).
+Isolated candidates, with at most one candidate neighbour, are removed last.
+
+The paper's pseudocode walks the candidates one by one, so its outcome depends
+on the order of the points. Here every round refines all dense candidates at
+once (a Jacobi-style sweep): the result is the same whatever the order of the
+input, and each point's test at a given (k, σ) is computed once and cached.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .feature_test import test_points
+from .parameters import Parameters
+from .progress import Progress
+
+
+class LevelCache:
+    """Each point's test result at each level of the (k, σ) schedule, computed on demand."""
+
+    def __init__(self, points, neighbours, params: Parameters, progress: Progress):
+        self.points, self.neighbours, self.params, self.progress = points, neighbours, params, progress
+        self.levels = params.levels()
+        n, L = len(points), len(self.levels)
+        self.known = np.zeros((L, n), dtype=bool)
+        self.feature = np.zeros((L, n), dtype=bool)
+        self.kind = np.zeros((L, n), dtype=np.int8)
+        self.angle = np.full((L, n), 180.0, dtype=np.float32)
+
+    def store(self, level: int, which: np.ndarray, result) -> None:
+        self.known[level, which] = True
+        self.feature[level, which] = result.is_feature
+        self.kind[level, which] = result.kind
+        self.angle[level, which] = result.angle
+
+    def ensure(self, level: int, which: np.ndarray) -> None:
+        todo = which[~self.known[level, which]]
+        if todo.size:
+            k, sigma = self.levels[level]
+            self.store(level, todo, test_points(self.points, self.neighbours, todo, k, sigma,
+                                                self.params, self.progress))
+
+
+def refine(cache: LevelCache, candidates: np.ndarray, progress: Progress) -> tuple[np.ndarray, np.ndarray]:
+    """Run §4.3 on the first-pass candidates (N,) bool.
+
+    Returns the surviving features (N,) bool and, per point, the level at which
+    it was last tested and accepted (N,) int (0 for the first pass).
+    """
+    params = cache.params
+    ks = np.array([k for k, _ in cache.levels])
+    top_level = len(cache.levels) - 1
+    cand = candidates.copy()
+    level = np.zeros(len(cand), dtype=np.int64)       # the neighbourhood's current (k, σ)
+    accepted = np.zeros(len(cand), dtype=np.int64)    # the last level a point passed
+    nbr = cache.neighbours
+    start_count = max(int(cand.sum()), 1)
+    for _ in range(params.max_iterations):
+        progress.tick(1.0 - cand.sum() / start_count)
+        c = np.flatnonzero(cand & (level < top_level))
+        if not c.size:
+            break
+        share = _candidate_share(cand, nbr, c, ks[level[c]])
+        dense = c[share >= params.candidate_share]
+        if not dense.size:
+            break
+        level[dense] += 1
+        # Tests requested this round: each dense candidate, and its candidate
+        # neighbours, at the candidate's new level.
+        lv = level[dense]
+        mask = np.arange(nbr.shape[1])[None, :] < ks[lv][:, None]
+        nb = nbr[dense]
+        nb_ok = mask & cand[nb]
+        who = np.concatenate([dense, nb[nb_ok]])
+        at = np.concatenate([lv, np.broadcast_to(lv[:, None], nb.shape)[nb_ok]])
+        failed = np.zeros(len(cand), dtype=bool)
+        for L in np.unique(at):
+            pts = np.unique(who[at == L])
+            cache.ensure(L, pts)
+            ok = cache.feature[L, pts]
+            failed[pts[~ok]] = True
+            passed = pts[ok]
+            accepted[passed] = np.maximum(accepted[passed], L)
+        cand &= ~failed
+    # "The existence of only one or no other feature candidate in the
+    # neighborhood indicates that the candidate is ... an outlier."
+    c = np.flatnonzero(cand)
+    if c.size:
+        k_c = ks[accepted[c]]
+        mask = np.arange(nbr.shape[1])[None, :] < k_c[:, None]
+        support = (cand[nbr[c]] & mask).sum(axis=1)
+        cand[c[support < params.min_candidate_neighbours]] = False
+    return cand, accepted
+
+
+def _candidate_share(cand: np.ndarray, nbr: np.ndarray, c: np.ndarray, k_c: np.ndarray) -> np.ndarray:
+    mask = np.arange(nbr.shape[1])[None, :] < k_c[:, None]
+    return (cand[nbr[c]] & mask).sum(axis=1) / k_c

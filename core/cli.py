@@ -1,0 +1,154 @@
+"""The command line: ``python -m core detect|evaluate|example ...``.
+
+Errors a user can cause (bad files, bad parameters) print one line on stderr
+and exit with code 2; nothing is written then.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from .parameters import Parameters
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line and exit 2, as for every user error
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def _add_parameter_flags(p: argparse.ArgumentParser) -> None:
+    d = Parameters()
+    p.add_argument("--method", choices=("adaptive", "global"), default=d.method,
+                   help="adaptive (§4.3, default) or global (§3)")
+    p.add_argument("-k", type=int, default=d.k, help=f"neighbourhood size (start value for adaptive; {d.k})")
+    p.add_argument("--sigma", type=float, default=d.sigma,
+                   help=f"sensitivity σ in radians (start value for adaptive; {d.sigma})")
+    p.add_argument("--sigma-max", type=float, default=d.sigma_max, help=f"adaptive bound on σ ({d.sigma_max})")
+    p.add_argument("--k-min", type=int, default=d.k_min, help=f"adaptive bound on k ({d.k_min})")
+    p.add_argument("--max-iterations", type=int, default=d.max_iterations,
+                   help=f"adaptive bound on refinement steps ({d.max_iterations})")
+    p.add_argument("--candidate-share", type=float, default=d.candidate_share,
+                   help=f"refine where this share of neighbours are candidates ({d.candidate_share})")
+    p.add_argument("--max-clusters", type=int, default=d.max_clusters,
+                   help=f"most faces that meet at a feature ({d.max_clusters})")
+    p.add_argument("--flatness-deg", type=float, default=d.flatness_deg,
+                   help=f"flatness threshold in degrees ({d.flatness_deg})")
+
+
+def _parameters(args) -> Parameters:
+    return Parameters(method=args.method, k=args.k, sigma=args.sigma, sigma_max=args.sigma_max,
+                      k_min=args.k_min, max_iterations=args.max_iterations,
+                      candidate_share=args.candidate_share, max_clusters=args.max_clusters,
+                      flatness_deg=args.flatness_deg)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m core",
+                     description="Sharp feature detection in point clouds "
+                                 "(Weber, Hahmann & Hagen, SMI 2010).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    det = sub.add_parser("detect", help="detect the sharp features of a point file")
+    det.add_argument("input", help="points: .xyz .txt .pts .ply .obj .off .npy")
+    det.add_argument("--out", required=True, help="result: .txt (0/1 per point), .npy (bool) or .ply")
+    det.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_parameter_flags(det)
+
+    ex = sub.add_parser("example", help="write a built-in example cloud")
+    ex.add_argument("shape", choices=("cube", "planes", "cube-with-hole"))
+    ex.add_argument("--out", required=True, help="points file (.xyz, .ply or .npy)")
+    ex.add_argument("--noise", type=float, default=0.0,
+                    help="jitter, percent of the bounding radius (Table 2)")
+    ex.add_argument("--seed", type=int, default=0)
+
+    ev = sub.add_parser("evaluate", help="precision, recall and MCC on the PCEDNet benchmark clouds")
+    ev.add_argument("folder", help="the pcednet folder (holds abc/GT, shrec/GT, abc_noise_0.04/gt)")
+    ev.add_argument("--sets", default="abc,shrec,abc_noise", help="comma-separated: abc, shrec, abc_noise, default")
+    _add_parameter_flags(ev)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "detect":
+            return _detect(args)
+        if args.command == "example":
+            return _example(args)
+        if args.command == "evaluate":
+            from .evaluation import run_benchmark
+            return run_benchmark(args.folder, _parameters(args), args.sets.split(","))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return EXIT_USAGE
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _detect(args) -> int:
+    from .detector import detect
+    from .pointio import RESULT_SUFFIXES, InputError, read_points, write_result
+
+    suffix = os.path.splitext(args.out)[1].lower()
+    if suffix not in RESULT_SUFFIXES:
+        return _fail(f"{args.out}: unknown output format '{suffix or '(none)'}'; "
+                     f"expected one of {', '.join(RESULT_SUFFIXES)}")
+    try:
+        params = _parameters(args).validated()
+        points = read_points(args.input)
+    except (InputError, ValueError) as exc:
+        return _fail(str(exc))
+
+    progress = None
+    if not args.quiet and sys.stderr.isatty():
+        t0 = time.monotonic()
+
+        def progress(fraction: float) -> None:
+            print(f"\r{100 * fraction:5.1f} %  {time.monotonic() - t0:6.1f} s", end="", file=sys.stderr)
+    try:
+        result = detect(points, params, progress=progress)
+    except ValueError as exc:
+        if progress:
+            print(file=sys.stderr)
+        return _fail(f"{args.input}: {exc}")
+    if progress:
+        print("\r" + " " * 24 + "\r", end="", file=sys.stderr)
+    try:
+        write_result(args.out, points, result.is_feature, result.kind, result.angle)
+    except InputError as exc:
+        return _fail(str(exc))
+    print(result.summary(), file=sys.stderr)
+    return 0
+
+
+def _example(args) -> int:
+    from . import shapes
+    from .pointio import InputError, write_points
+
+    if args.shape == "cube":
+        points, _ = shapes.cube()
+    elif args.shape == "planes":
+        points, _, _ = shapes.planes()
+    else:
+        points, _ = shapes.cube_with_hole()
+    if args.noise:
+        if not (0 <= args.noise < 100 and math.isfinite(args.noise)):
+            return _fail(f"--noise must be a percentage in [0, 100), not {args.noise}")
+        points = shapes.jitter(points, args.noise, seed=args.seed)
+    try:
+        write_points(args.out, points)
+    except (InputError, OSError) as exc:
+        return _fail(str(exc))
+    print(f"{args.shape}: {len(points)} points written to {args.out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,126 @@
+"""The public entry point: :func:`detect` (paper §3 and §4.3).
+
+Arrays in, arrays out. The cloud is moved into a centred, unit-radius frame
+(every test is scale-free, so results do not depend on units or placement),
+the kNN graph is built once for the largest k, the first pass runs the
+flatness test and the Gauss map clustering at (k, σ) on every point, and the
+adaptive method then refines the candidates (§4.3).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from .adaptive import LevelCache, refine
+from .feature_test import test_points
+from .analysis import KIND_CORNER, KIND_EDGE
+from .neighbourhoods import nearest_neighbours, normalised_frame
+from .parameters import Parameters
+from .progress import Cancelled, Progress
+
+__all__ = ["detect", "DetectionResult", "Cancelled"]
+
+
+@dataclass
+class DetectionResult:
+    """Per point, in input order (N = number of input points):
+
+    is_feature: (N,) bool; kind: (N,) int8, 0 none, 1 edge, 2 corner;
+    angle: (N,) float32 dihedral angle in degrees, 180 where no feature;
+    k: (N,) int16 and sigma: (N,) float32, the neighbourhood size and
+    sensitivity at which each feature was accepted (0 where no feature);
+    seconds: the wall time of the run.
+    """
+    is_feature: np.ndarray
+    kind: np.ndarray
+    angle: np.ndarray
+    k: np.ndarray
+    sigma: np.ndarray
+    seconds: float
+    params: Parameters
+
+    @property
+    def counts(self) -> dict:
+        return {
+            "points": int(len(self.is_feature)),
+            "features": int(self.is_feature.sum()),
+            "edges": int((self.kind == KIND_EDGE).sum()),
+            "corners": int((self.kind == KIND_CORNER).sum()),
+        }
+
+    def summary(self) -> str:
+        c = self.counts
+        return (f"points {c['points']}, features {c['features']}, edges {c['edges']}, "
+                f"corners {c['corners']}, seconds {self.seconds:.2f}")
+
+
+def check_points(points) -> np.ndarray:
+    """The input as an (N, 3) float64 array, or ValueError with a one-line reason."""
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be an N x 3 array, got shape {p.shape}")
+    if p.dtype.kind not in "iuf":
+        raise ValueError(f"points must be numbers, not {p.dtype}")
+    p = p.astype(np.float64, copy=False)
+    if not np.isfinite(p).all():
+        bad = int((~np.isfinite(p).all(axis=1)).sum())
+        raise ValueError(f"{bad} point(s) have non-finite coordinates")
+    return p
+
+
+def detect(points, params: Parameters = Parameters(),
+           progress: Optional[Callable[[float], None]] = None,
+           cancel: Optional[Callable[[], bool]] = None) -> DetectionResult:
+    """Find the sharp feature points of a cloud.
+
+    points: (N, 3) array of coordinates, any unit. params: see Parameters.
+    progress: called with the fraction done, in [0, 1], at most every 0.05 s.
+    cancel: polled at least every 0.2 s of work; when it returns True the run
+    raises :class:`Cancelled` and returns nothing.
+    Raises ValueError (one line) for bad input: wrong shape, non-finite
+    coordinates, fewer than k+1 points, bad parameters.
+    """
+    t0 = time.perf_counter()
+    params = params.validated()
+    p = check_points(points)
+    n = len(p)
+    if n < params.k + 1:
+        raise ValueError(f"the cloud has {n} point(s); k = {params.k} needs at least {params.k + 1}")
+    prog = Progress(progress, cancel)
+    frame = normalised_frame(p)
+
+    prog.stage(0.0, 0.05)
+    neighbours = nearest_neighbours(frame, params.k)
+    prog.stage(0.05, 0.7 if params.method == "adaptive" else 1.0)
+    cache = LevelCache(frame, neighbours, params, prog)
+    everyone = np.arange(n)
+
+    first = test_points(frame, neighbours, everyone, params.k, params.sigma, params, prog,
+                        flatness=True)
+    cache.store(0, everyone, first)
+    features = first.is_feature.copy()
+    accepted = np.zeros(n, dtype=np.int64)
+    if params.method == "adaptive":
+        prog.stage(0.7, 1.0)
+        features, accepted = refine(cache, features, prog)
+    prog.finish()
+
+    levels = cache.levels
+    ks = np.array([k for k, _ in levels], dtype=np.int16)
+    sig = np.array([s for _, s in levels], dtype=np.float32)
+    idx = accepted
+    kind = np.where(features, cache.kind[idx, everyone], 0).astype(np.int8)
+    angle = np.where(features, cache.angle[idx, everyone], 180.0).astype(np.float32)
+    return DetectionResult(
+        is_feature=features,
+        kind=kind,
+        angle=angle,
+        k=np.where(features, ks[idx], 0).astype(np.int16),
+        sigma=np.where(features, sig[idx], 0.0).astype(np.float32),
+        seconds=time.perf_counter() - t0,
+        params=params,
+    )

@@ -1,0 +1,75 @@
+"""One feature test of a set of points at one (k, σ): the Gauss map (§3.3),
+its clustering (§3, eq. 3–4) and the cluster analysis (§3, Analysis), in
+blocks of points so that memory stays bounded whatever the cloud's size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .analysis import KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, significant_clusters
+from .clustering import cluster_lines
+from .flatness import is_flat
+from .gauss_map import triangle_lines
+from .parameters import Parameters
+from .progress import Progress
+
+#: Bytes one block's distance matrices may take; a block is B·n²·8 bytes.
+BLOCK_BYTES = 48 * 2 ** 20
+
+
+@dataclass
+class TestResult:
+    """Per tested point: feature or not, kind (0/1/2) and dihedral angle (°)."""
+    is_feature: np.ndarray
+    kind: np.ndarray
+    angle: np.ndarray
+
+
+def block_size(k: int) -> int:
+    n = k * (k - 1) // 2
+    return max(16, BLOCK_BYTES // (8 * n * n))
+
+
+def test_points(points: np.ndarray, neighbours: np.ndarray, which: np.ndarray, k: int,
+                sigma: float, params: Parameters, progress: Progress,
+                flatness: bool = False) -> TestResult:
+    """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
+
+    points (N, 3) float64 in the normalised frame; neighbours (N, >= k).
+    With ``flatness`` the flatness test runs first, and flat points are no
+    feature without being clustered (the first pass of §3 and §4.3).
+    """
+    m = len(which)
+    feat = np.zeros(m, dtype=bool)
+    kind = np.zeros(m, dtype=np.int8)
+    angle = np.full(m, 180.0, dtype=np.float32)
+    step = block_size(k)
+    for start in range(0, m, step):
+        progress.tick(start / max(m, 1))
+        sel = slice(start, min(start + step, m))
+        centres = which[sel]
+        nbr = neighbours[centres, :k]
+        lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
+        todo = np.arange(len(centres))
+        if flatness:
+            todo = np.flatnonzero(~is_flat(lines, valid, params.flatness_deg))
+            if not todo.size:
+                continue
+            lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
+        labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
+        count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
+                                                  params.max_clusters)
+        hit = (count >= 2) & (count <= params.max_clusters)
+        out = np.arange(sel.start, sel.stop)[todo]
+        feat[out] = hit
+        if hit.any():
+            h = np.flatnonzero(hit)
+            offsets = points[nbr[h]] - points[centres[h]][:, None, :]
+            angle[out[h]] = dihedral_angles(offsets, lines[h], valid[h], labels[h],
+                                            top[h], top_ok[h])
+            kind[out[h]] = np.where(count[h] >= 3, KIND_CORNER, KIND_EDGE)
+    kind[~feat] = KIND_NONE
+    return TestResult(feat, kind, angle)

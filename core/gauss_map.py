@@ -1,0 +1,68 @@
+"""The discrete Gauss map of a neighbourhood (paper §3.3), as lines.
+
+For a point p and its k nearest neighbours p_1..p_k, every triangle
+Δ_ij = (p, p_i, p_j) with i < j has the normal n_ij = (p_i − p) × (p_j − p)
+(eq. 1). Since n_ji = −n_ij, the map is a set of k(k−1)/2 *lines* through the
+centre of the Gauss sphere, and the distance between two of them is the angle
+between lines (eq. 3), arccos |⟨u, v⟩| ∈ [0, π/2].
+
+Near-collinear triangles carry no surface direction (their normal is fixed by
+whatever tiny offset the third point has), so triangles whose angle at p has
+a sine below ``min_sine`` are marked invalid. The sine is a ratio of lengths,
+so the test does not depend on the cloud's scale.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+
+@lru_cache(maxsize=64)
+def pair_indices(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(I, J), each (k(k−1)/2,), the neighbour pairs i < j in a fixed order.
+
+    The pairs of a smaller k' are the pairs with ``J < k'``, so one line set
+    at the largest k serves every smaller k by masking.
+    """
+    i, j = np.triu_indices(k, 1)
+    return i.astype(np.intp), j.astype(np.intp)
+
+
+def triangle_lines(points: np.ndarray, centres: np.ndarray, neighbours: np.ndarray,
+                   k: int, min_sine: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-map lines of a block of points.
+
+    points: (N, 3) float64, the whole cloud.
+    centres: (B,) indices of the points p.
+    neighbours: (B, >= k) their neighbour indices, nearest first.
+    Returns ``lines`` (B, n, 3) unit vectors and ``valid`` (B, n) bool, with
+    n = k(k−1)/2; invalid lines are zero.
+    """
+    I, J = pair_indices(k)
+    offsets = points[neighbours[:, :k]] - points[centres][:, None, :]     # (B, k, 3)
+    a, b = offsets[:, I], offsets[:, J]                                    # (B, n, 3)
+    normals = np.cross(a, b)
+    length = np.sqrt(np.einsum("bnd,bnd->bn", normals, normals))
+    la = np.sqrt(np.einsum("bkd,bkd->bk", offsets, offsets))
+    scale = la[:, I] * la[:, J]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sine = np.where(scale > 0, length / np.where(scale > 0, scale, 1.0), 0.0)
+    valid = sine >= max(min_sine, 1e-12)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lines = np.where(valid[..., None], normals / np.where(length > 0, length, 1.0)[..., None], 0.0)
+    return lines, valid
+
+
+def line_distances(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(B, n, n) float64 angles between lines (eq. 3); +inf on the diagonal and
+    for every pair with an invalid line, so that such lines never merge."""
+    cos = np.abs(np.einsum("bid,bjd->bij", lines, lines))
+    np.clip(cos, 0.0, 1.0, out=cos)
+    dist = np.arccos(cos, out=cos)
+    bad = ~valid
+    dist[bad[:, :, None] | bad[:, None, :]] = np.inf
+    n = dist.shape[1]
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    return dist

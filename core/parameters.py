@@ -1,0 +1,121 @@
+"""The detector's parameters, in one place, with the paper's defaults.
+
+Every field names where its default comes from: a section of Weber, Hahmann &
+Hagen, "Sharp Feature Detection in Point Clouds" (SMI 2010), or, where the
+paper leaves a value open, the reason for ours. Angles are radians unless the
+name ends in ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+METHODS = ("adaptive", "global")
+
+
+@dataclass(frozen=True)
+class Parameters:
+    #: "adaptive" (§4.3, the paper's method of choice) or "global" (§3 alone).
+    method: str = "adaptive"
+    #: Neighbourhood size k. For "adaptive" the start value: "σ = 0.1 and k = 20
+    #: are good initial values" (§5, local-adaptive method). For "global" the
+    #: fixed value.
+    k: int = 20
+    #: Sensitivity σ (radians, in [0, π/2]): clustering stops when the closest
+    #: clusters are further apart (§3, Clustering; §4.2). Start value for
+    #: "adaptive" (§5), fixed value for "global".
+    sigma: float = 0.1
+
+    # ---- §4.3, the local-adaptive refinement
+    #: A candidate whose neighbourhood holds at least this share of candidates
+    #: is refined ("a value of 30 % of neighborhood size worked well").
+    candidate_share: float = 0.30
+    #: Each refinement step raises σ by this factor ("raise σ by 10 %").
+    sigma_growth: float = 1.10
+    #: ... and lowers k by this many neighbours ("reduce the neighborhood size k by one").
+    k_step: int = 1
+    #: Break conditions: "maximum value for the sensitivity (σ = 1.2), a minimal
+    #: size for the neighborhood (k = 8) and a maximum number of iteration steps".
+    sigma_max: float = 1.2
+    k_min: int = 8
+    #: The paper gives no number; 30 steps is more than the k bound allows
+    #: with the defaults (20 → 8 is 12 steps), so the bound only guards odd settings.
+    max_iterations: int = 30
+    #: "The existence of only one or no other feature candidate in the
+    #: neighborhood indicates that the candidate is ... an outlier" (§4.3): a
+    #: candidate needs at least this many candidate neighbours to stay.
+    min_candidate_neighbours: int = 2
+
+    # ---- §3, flatness test and cluster analysis
+    #: Flatness threshold: the lines' RMS angle to their median direction.
+    #: "15 %, which corresponds to an angle of about 13°" (15 % of 90° = 13.5°).
+    flatness_deg: float = 13.5
+    #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
+    max_clusters: int = 4
+    #: "All clusters containing only a few points are discarded" (§3, Analysis).
+    #: Our rule, which the paper leaves open: a cluster counts when it holds at
+    #: least this share of the point's valid lines. A plane holding m of the k
+    #: neighbours gives m(m-1)/2 of the k(k-1)/2 lines; 0.05 keeps a face with
+    #: about a quarter of the neighbours (m = 5 of 20) and drops the scattered
+    #: lines of triangles that straddle two faces.
+    min_cluster_share: float = 0.05
+    #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
+    #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
+    #: not treat degenerate triangles).
+    min_triangle_sine: float = 0.17  # sin 10°
+
+    def validated(self) -> "Parameters":
+        """Return self, or raise ValueError with a one-line reason."""
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not '{self.method}'")
+        if not (isinstance(self.k, int) and 3 <= self.k <= 64):
+            raise ValueError(f"k must be a whole number from 3 to 64, not {self.k}")
+        if not (0.0 < self.sigma <= math.pi / 2):
+            raise ValueError(f"sigma must be in (0, π/2] radians, not {self.sigma}")
+        if not (0.0 < self.sigma_max <= math.pi / 2) or self.sigma_max < self.sigma:
+            raise ValueError(f"sigma_max must be in [sigma, π/2], not {self.sigma_max}")
+        if not (isinstance(self.k_min, int) and 3 <= self.k_min <= self.k):
+            raise ValueError(f"k_min must be a whole number from 3 to k ({self.k}), not {self.k_min}")
+        if not (0.0 < self.candidate_share <= 1.0):
+            raise ValueError(f"candidate_share must be in (0, 1], not {self.candidate_share}")
+        if not (self.sigma_growth >= 1.0):
+            raise ValueError(f"sigma_growth must be at least 1, not {self.sigma_growth}")
+        if not (isinstance(self.k_step, int) and self.k_step >= 0):
+            raise ValueError(f"k_step must be a whole number >= 0, not {self.k_step}")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
+            raise ValueError(f"max_iterations must be a whole number >= 0, not {self.max_iterations}")
+        if not (isinstance(self.max_clusters, int) and self.max_clusters >= 2):
+            raise ValueError(f"max_clusters must be a whole number >= 2, not {self.max_clusters}")
+        if not (0.0 < self.flatness_deg < 90.0):
+            raise ValueError(f"flatness_deg must be in (0, 90), not {self.flatness_deg}")
+        if not (0.0 <= self.min_cluster_share < 0.5):
+            raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
+        if not (0.0 <= self.min_triangle_sine < 1.0):
+            raise ValueError(f"min_triangle_sine must be in [0, 1), not {self.min_triangle_sine}")
+        if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
+            raise ValueError("min_candidate_neighbours must be a whole number >= 0")
+        return self
+
+    def with_(self, **changes) -> "Parameters":
+        return replace(self, **changes)
+
+    def levels(self) -> list[tuple[int, float]]:
+        """The (k, σ) schedule of the refinement (§4.3): level 0 is (k, σ), each
+        further level lowers k by ``k_step`` and raises σ by ``sigma_growth``,
+        up to ``k_min``, ``sigma_max`` and ``max_iterations``."""
+        out = [(self.k, self.sigma)]
+        if self.method != "adaptive":
+            return out
+        k, s = self.k, self.sigma
+        for _ in range(self.max_iterations):
+            k2, s2 = k - self.k_step, s * self.sigma_growth
+            if k2 < self.k_min or s2 > self.sigma_max + 1e-12 or (k2, s2) == (k, s):
+                break
+            k, s = k2, s2
+            out.append((k, s))
+        return out
+
+
+def field_names() -> list[str]:
+    return [f.name for f in fields(Parameters)]

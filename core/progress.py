@@ -1,0 +1,51 @@
+"""Progress reports and cancellation for long runs.
+
+The detector calls :meth:`Progress.tick` from inside its block loops. The
+user's cancel check is polled at most every ``poll_seconds`` of work (and so
+well within the 0.2 s the API promises), and progress is reported as a
+fraction in [0, 1] that never goes backwards.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+
+class Cancelled(Exception):
+    """The caller's cancel check asked the run to stop; nothing is returned."""
+
+
+class Progress:
+    def __init__(self, callback: Optional[Callable[[float], None]] = None,
+                 cancel: Optional[Callable[[], bool]] = None,
+                 poll_seconds: float = 0.05):
+        self._callback = callback
+        self._cancel = cancel
+        self._poll = poll_seconds
+        self._last = time.monotonic()
+        self._done = 0.0
+        self._span = (0.0, 1.0)
+
+    def stage(self, start: float, end: float) -> None:
+        """The next ticks' fractions are mapped into [start, end] of the whole run."""
+        self._span = (start, end)
+        self.tick(0.0, force=True)
+
+    def tick(self, fraction: float = 0.0, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self._last < self._poll:
+            return
+        self._last = now
+        if self._cancel is not None and self._cancel():
+            raise Cancelled("cancelled by the caller")
+        if self._callback is not None:
+            a, b = self._span
+            done = a + (b - a) * min(max(fraction, 0.0), 1.0)
+            if done > self._done:
+                self._done = done
+            self._callback(self._done)
+
+    def finish(self) -> None:
+        self._span = (1.0, 1.0)
+        self.tick(1.0, force=True)

@@ -1,0 +1,162 @@
+"""Unit tests of each stage of the detector (paper §3, §3.3, §4.3)."""
+
+import ast
+import os
+
+import numpy as np
+import pytest
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
+
+from core import Parameters, detect
+from core import shapes
+from core.analysis import significant_clusters
+from core.clustering import average_linkage_labels, cluster_lines
+from core.flatness import is_flat, line_deviation
+from core.gauss_map import line_distances, triangle_lines
+from core.neighbourhoods import nearest_neighbours
+
+from testdata import REPO
+
+
+def _lines_at(points, index, k, min_sine=0.17):
+    nbr = nearest_neighbours(points, k)
+    return triangle_lines(points, np.array([index]), nbr[[index]], k, min_sine)
+
+
+def _same_partition(a, b):
+    pairs = set(zip(a.tolist(), b.tolist()))
+    return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
+
+
+def test_core_never_imports_blender():
+    for folder, _, files in os.walk(os.path.join(REPO, "core")):
+        for name in files:
+            if not name.endswith(".py"):
+                continue
+            tree = ast.parse(open(os.path.join(folder, name), encoding="utf-8").read())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                for n in names:
+                    assert n.split(".")[0] not in ("bpy", "mathutils", "bmesh"), (name, n)
+
+
+def test_neighbours_exclude_the_point_itself_even_with_duplicates():
+    rng = np.random.default_rng(1)
+    p = rng.random((200, 3))
+    p = np.concatenate([p, p[:50]])                 # 50 exact duplicates
+    nbr = nearest_neighbours(p, 10)
+    assert nbr.shape == (250, 10)
+    assert not (nbr == np.arange(250)[:, None]).any()
+    # A duplicate's copy is its nearest neighbour.
+    assert (nbr[200:, 0] == np.arange(50)).all()
+
+
+def test_opposite_normals_are_one_line():
+    u = np.array([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]])
+    d = line_distances(u, np.ones((1, 3), bool))
+    assert d[0, 0, 1] == pytest.approx(0.0, abs=1e-12)
+    assert d[0, 0, 2] == pytest.approx(np.pi / 2)
+
+
+def test_degenerate_triangles_are_dropped_whatever_the_scale():
+    # p, two neighbours on a line through p, and one off it.
+    for scale in (1e-4, 1.0, 1e4):
+        pts = scale * np.array([[0, 0, 0], [1, 0, 0], [-2, 0, 0], [0, 1, 0.0]])
+        nbr = np.array([[1, 2, 3]])
+        lines, valid = triangle_lines(pts, np.array([0]), nbr, 3, 0.17)
+        # pairs (1,2) collinear; (1,3) and (2,3) fine
+        assert valid.tolist() == [[False, True, True]]
+        assert np.allclose(np.abs(lines[0, 1]), [0, 0, 1])
+
+
+def test_a_plane_is_flat_and_an_edge_is_not():
+    g = np.arange(-10, 11) * 0.1
+    x, y = np.meshgrid(g, g)
+    plane = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    centre = int(np.argmin(np.linalg.norm(plane, axis=1)))
+    lines, valid = _lines_at(plane, centre, 20)
+    assert is_flat(lines, valid, 13.5)[0]
+    assert line_deviation(lines, valid)[0] < 1e-6
+
+    points, truth = shapes.cube(20)
+    edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
+    lines, valid = _lines_at(points, edge, 20)
+    assert not is_flat(lines, valid, 13.5)[0]
+
+
+def _clusters(points, index, k=20, sigma=0.3):
+    lines, valid = _lines_at(points, index, k)
+    labels = cluster_lines(lines, valid, sigma)
+    count, _, _ = significant_clusters(labels, valid, Parameters().min_cluster_share, 4)
+    return int(count[0])
+
+
+def test_a_90_degree_edge_gives_two_clusters_and_a_corner_three():
+    points, truth = shapes.cube(20)
+    edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
+    assert _clusters(points, edge) == 2
+    corner = int(np.flatnonzero(shapes.cube_corners_mask(points))[0])
+    assert _clusters(points, corner) == 3
+
+
+def test_a_sphere_patch_has_no_feature():
+    points, _ = shapes.sphere_patch(3000, cap_deg=70)
+    result = detect(points)
+    assert result.is_feature.sum() == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_clustering_equals_scipy_average_linkage(seed):
+    rng = np.random.default_rng(seed)
+    B, n = 40, 120
+    centres = rng.normal(size=(B, 4, 3))
+    lines = centres[:, rng.integers(0, 4, n)] + rng.normal(scale=0.15, size=(B, n, 3))
+    lines[:, :20] = lines[:, :1]                      # exact duplicates, as on CAD faces
+    lines /= np.linalg.norm(lines, axis=2, keepdims=True)
+    valid = rng.random((B, n)) > 0.05
+    sigma = rng.uniform(0.05, 0.8, size=B)
+    ours = cluster_lines(lines, valid, sigma)
+    plain = average_linkage_labels(line_distances(lines, valid), sigma)
+    for b in range(B):
+        v = valid[b]
+        d = line_distances(lines[b:b + 1], valid[b:b + 1])[0][np.ix_(v, v)]
+        np.fill_diagonal(d, 0.0)
+        ref = fcluster(linkage(squareform(d, checks=False), "average"), sigma[b], "distance")
+        assert _same_partition(ours[b][v], ref)
+        assert _same_partition(plain[b][v], ref)
+        assert (ours[b][~v] == -1).all()
+
+
+def test_cluster_share_rule_is_scale_free_and_drops_small_clusters():
+    # 100 valid lines: clusters of 60, 30, 6 and four singletons.
+    labels = np.array([[0] * 60 + [60] * 30 + [90] * 6 + [96, 97, 98, 99]])
+    valid = np.ones_like(labels, dtype=bool)
+    count, top, ok = significant_clusters(labels, valid, 0.05, 4)
+    assert count[0] == 3 and top[0, :3].tolist() == [0, 60, 90]
+    count, _, _ = significant_clusters(labels, valid, 0.07, 4)
+    assert count[0] == 2
+
+
+def test_levels_follow_the_paper_schedule():
+    levels = Parameters().levels()
+    assert levels[0] == (20, 0.1)
+    assert levels[1][0] == 19 and levels[1][1] == pytest.approx(0.11)
+    assert levels[-1][0] == 8                         # k_min reached before σ_max
+    assert len(levels) == 13
+    assert Parameters(method="global").levels() == [(20, 0.1)]
+    capped = Parameters(k=30, k_min=3, sigma=1.0, sigma_max=1.2).levels()
+    assert max(s for _, s in capped) <= 1.2
+
+
+def test_bad_parameters_are_refused_with_a_reason():
+    with pytest.raises(ValueError, match="method"):
+        Parameters(method="magic").validated()
+    with pytest.raises(ValueError, match="k must"):
+        Parameters(k=2).validated()
+    with pytest.raises(ValueError, match="sigma"):
+        Parameters(sigma=0).validated()
