@@ -25,11 +25,15 @@ from .progress import Progress
 
 
 class LevelCache:
-    """Each point's test result at each level of the (k, σ) schedule, computed on demand."""
+    """Each point's test result at each level of the (k, σ) schedule, computed on demand.
 
-    def __init__(self, points, neighbours, params: Parameters, progress: Progress):
-        self.points, self.neighbours, self.params, self.progress = points, neighbours, params, progress
-        self.levels = params.levels()
+    ``levels`` are the (k, σ) actually used, σ raised to the noise floor.
+    """
+
+    def __init__(self, points, neighbours, spacing, levels, params: Parameters, progress: Progress):
+        self.points, self.neighbours, self.spacing = points, neighbours, spacing
+        self.params, self.progress = params, progress
+        self.levels = levels
         n, L = len(points), len(self.levels)
         self.known = np.zeros((L, n), dtype=bool)
         self.feature = np.zeros((L, n), dtype=bool)
@@ -46,8 +50,8 @@ class LevelCache:
         todo = which[~self.known[level, which]]
         if todo.size:
             k, sigma = self.levels[level]
-            self.store(level, todo, test_points(self.points, self.neighbours, todo, k, sigma,
-                                                self.params, self.progress))
+            self.store(level, todo, test_points(self.points, self.neighbours, self.spacing, todo,
+                                                k, sigma, self.params, self.progress))
 
 
 def refine(cache: LevelCache, candidates: np.ndarray, progress: Progress) -> tuple[np.ndarray, np.ndarray]:

@@ -32,7 +32,8 @@ KIND_NONE, KIND_EDGE, KIND_CORNER = 0, 1, 2
 
 
 def significant_clusters(labels: np.ndarray, valid: np.ndarray, min_share: float,
-                         max_keep: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                         max_keep: int, min_relative: float = 0.0
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The clusters that count, largest first.
 
     Returns ``count`` (B,) the number of significant clusters, ``top`` (B, max_keep)
@@ -42,7 +43,8 @@ def significant_clusters(labels: np.ndarray, valid: np.ndarray, min_share: float
     sizes = cluster_sizes(labels, valid)
     n_valid = valid.sum(axis=1)
     # A face needs at least three neighbours besides p, hence three lines.
-    need = np.maximum(min_share * n_valid, 3.0)[:, None]
+    need = np.maximum(min_share * n_valid, 3.0)
+    need = np.maximum(need, min_relative * sizes.max(axis=1))[:, None]
     significant = sizes >= need
     count = significant.sum(axis=1)
     m = min(max_keep, sizes.shape[1])
@@ -51,25 +53,128 @@ def significant_clusters(labels: np.ndarray, valid: np.ndarray, min_share: float
     return count, top, top_ok
 
 
+def face_votes(labels: np.ndarray, valid: np.ndarray, top: np.ndarray,
+               top_ok: np.ndarray, k: int) -> np.ndarray:
+    """(B, k, m) how many of each neighbour's lines fall in each of the top clusters."""
+    B = labels.shape[0]
+    I, J = pair_indices(k)
+    member = (labels[:, :, None] == top[:, None, :]) & valid[:, :, None] & top_ok[:, None, :]
+    member = member.astype(np.float64)                                     # (B, n, m)
+    votes = np.zeros((B, k, top.shape[1]))
+    np.add.at(votes, (slice(None), I), member)
+    np.add.at(votes, (slice(None), J), member)
+    return votes
+
+
+def face_extent_ok(offsets: np.ndarray, votes: np.ndarray, min_votes: int,
+                   min_ratio: float) -> np.ndarray:
+    """(B, m) whether each cluster is carried by a surface patch, not a row of points.
+
+    A face's neighbours (those with at least ``min_votes`` lines in its
+    cluster) must spread in two directions: the second principal variance of
+    their positions is at least ``min_ratio`` of the first. A point beside an
+    edge sees the nearest row of the other face as one plane through itself
+    and that row, which gives a tight cluster of equal lines; its members are
+    collinear, so it fails here. Scale-free: a ratio of variances.
+    """
+    w = (votes >= min_votes).astype(np.float64)                            # (B, k, m)
+    count = w.sum(axis=1)                                                  # (B, m)
+    mean = np.einsum("bkm,bkd->bmd", w, offsets) / np.maximum(count, 1)[:, :, None]
+    centred = offsets[:, None, :, :] - mean[:, :, None, :]                 # (B, m, k, 3)
+    cov = np.einsum("bkm,bmki,bmkj->bmij", w, centred, centred)
+    eig = np.linalg.eigvalsh(cov)                                          # ascending
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(eig[..., 2] > 0, eig[..., 1] / eig[..., 2], 0.0)
+    return (count >= 3) & (ratio >= min_ratio)
+
+
+def face_normals(lines: np.ndarray, valid: np.ndarray, labels: np.ndarray,
+                 top: np.ndarray) -> np.ndarray:
+    """(B, m, 3) the principal line direction of each top cluster."""
+    member = ((labels[:, :, None] == top[:, None, :]) & valid[:, :, None]).astype(np.float64)
+    return np.stack([principal_axes(lines, member[:, :, c]) for c in range(top.shape[1])], axis=1)
+
+
+def face_one_sided(offsets: np.ndarray, votes: np.ndarray, normals: np.ndarray,
+                   faces: np.ndarray, min_votes: int, max_mix: float) -> np.ndarray:
+    """(B, m) whether each face has the other faces' points on one side of its plane.
+
+    At a sharp edge or corner each face's plane has the rest of the surface on
+    one side, convex or concave alike. A plane that cuts the wedge, such as
+    the plane through p's own row and the nearest row of the other face beside
+    an acute edge, has the other faces' points on both sides. The measure is
+    the smaller of the positive and negative sums of the signed distances of
+    the other faces' points to the plane, over their absolute sum; a face
+    passes at most ``max_mix``. Scale-free: a ratio of distances.
+    """
+    member = (votes >= min_votes) & faces[:, None, :]                      # (B, k, m)
+    signed = np.einsum("bkd,bmd->bkm", offsets, normals)                   # (B, k, m)
+    ok = faces.copy()
+    for c in range(faces.shape[1]):
+        others = member.any(axis=2) & ~member[:, :, c]                   # (B, k)
+        d = signed[:, :, c] * others
+        pos = np.clip(d, 0, None).sum(axis=1)
+        neg = np.clip(-d, 0, None).sum(axis=1)
+        total = pos + neg
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mix = np.where(total > 0, np.minimum(pos, neg) / total, 0.0)
+        ok[:, c] &= mix <= max_mix
+    return ok
+
+
+def edge_distance(offsets: np.ndarray, votes: np.ndarray, faces: np.ndarray,
+                  min_votes: int) -> np.ndarray:
+    """(B,) distance from p to the nearest line where two of its faces meet.
+
+    Each face is fitted as a plane to its neighbours (those with at least
+    ``min_votes`` lines in its cluster; p itself is left out, so that noise
+    on p does not pull the planes towards it). With p at the origin and the
+    planes n_a·x = d_a, n_b·x = d_b, the squared distance from p to their line
+    of intersection is rᵀ G⁻¹ r, with r = (d_a, d_b) and G the Gram matrix of
+    the normals. +inf where fewer than two faces are usable. Same unit as
+    ``offsets``.
+    """
+    B, k, m = votes.shape
+    w = ((votes >= min_votes) & faces[:, None, :]).astype(np.float64)        # (B, k, m)
+    count = w.sum(axis=1)                                                   # (B, m)
+    centroid = np.einsum("bkm,bkd->bmd", w, offsets) / np.maximum(count, 1)[:, :, None]
+    centred = offsets[:, None, :, :] - centroid[:, :, None, :]              # (B, m, k, 3)
+    cov = np.einsum("bkm,bmki,bmkj->bmij", w, centred, centred)
+    _, vec = np.linalg.eigh(cov)
+    normal = vec[..., 0]                                                    # (B, m, 3)
+    d = np.einsum("bmd,bmd->bm", normal, centroid)                          # (B, m)
+    usable = faces & (count >= 3)
+    best = np.full(B, np.inf)
+    for a in range(m):
+        for b in range(a + 1, m):
+            ok = usable[:, a] & usable[:, b]
+            if not ok.any():
+                continue
+            c = np.einsum("bd,bd->b", normal[:, a], normal[:, b])
+            det = 1.0 - c * c
+            ok &= det > 1e-6
+            da, db = d[:, a], d[:, b]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                q = (da * da - 2 * c * da * db + db * db) / det
+            best = np.where(ok, np.minimum(best, np.sqrt(np.maximum(q, 0.0))), best)
+    return best
+
+
 def dihedral_angles(offsets: np.ndarray, lines: np.ndarray, valid: np.ndarray,
-                    labels: np.ndarray, top: np.ndarray, top_ok: np.ndarray) -> np.ndarray:
+                    labels: np.ndarray, top: np.ndarray, top_ok: np.ndarray,
+                    votes: np.ndarray) -> np.ndarray:
     """(B,) float dihedral angle in degrees of the faces named by ``top``.
 
     offsets: (B, k, 3) neighbour positions relative to p; lines, valid, labels:
     the point's Gauss map (B, n, ...) at the same k; top/top_ok from
-    :func:`significant_clusters`. 180 where fewer than two faces are found.
+    :func:`significant_clusters`; votes from :func:`face_votes`. 180 where
+    fewer than two faces are found.
     """
-    B, k, _ = offsets.shape
-    I, J = pair_indices(k)
-    member = (labels[:, :, None] == top[:, None, :]) & valid[:, :, None] & top_ok[:, None, :]
-    member = member.astype(np.float64)                                     # (B, n, m)
+    B = offsets.shape[0]
     m = top.shape[1]
-    votes = np.zeros((B, k, m))
-    np.add.at(votes, (slice(None), I), member)
-    np.add.at(votes, (slice(None), J), member)
+    normals = face_normals(lines, valid, labels, top)
     owner = votes.argmax(axis=2)                                           # (B, k)
     owned = votes.max(axis=2) > 0
-    face_normals = np.stack([principal_axes(lines, member[:, :, c]) for c in range(m)], axis=1)
 
     angle = np.full(B, 180.0)
     for a in range(m):
@@ -77,7 +182,7 @@ def dihedral_angles(offsets: np.ndarray, lines: np.ndarray, valid: np.ndarray,
             ok = top_ok[:, a] & top_ok[:, b]
             if not ok.any():
                 continue
-            na, nb = face_normals[:, a], face_normals[:, b]
+            na, nb = normals[:, a], normals[:, b]
             e = np.cross(na, nb)
             e_len = np.linalg.norm(e, axis=1)
             ok &= e_len > 1e-6

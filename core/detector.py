@@ -18,7 +18,8 @@ import numpy as np
 from .adaptive import LevelCache, refine
 from .feature_test import test_points
 from .analysis import KIND_CORNER, KIND_EDGE
-from .neighbourhoods import nearest_neighbours, normalised_frame
+from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame
+from .noise import noise_floor
 from .parameters import Parameters
 from .progress import Cancelled, Progress
 
@@ -95,12 +96,17 @@ def detect(points, params: Parameters = Parameters(),
 
     prog.stage(0.0, 0.05)
     neighbours = nearest_neighbours(frame, params.k)
+    spacing = local_spacing(frame, neighbours)
+    nominal = params.levels()
+    floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
+                        params.noise_quantile)
+    levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
+    flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
     prog.stage(0.05, 0.7 if params.method == "adaptive" else 1.0)
-    cache = LevelCache(frame, neighbours, params, prog)
+    cache = LevelCache(frame, neighbours, spacing, levels, params, prog)
     everyone = np.arange(n)
-
-    first = test_points(frame, neighbours, everyone, params.k, params.sigma, params, prog,
-                        flatness=True)
+    first = test_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
+                        params, prog, flatness=flatness)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -109,7 +115,6 @@ def detect(points, params: Parameters = Parameters(),
         features, accepted = refine(cache, features, prog)
     prog.finish()
 
-    levels = cache.levels
     ks = np.array([k for k, _ in levels], dtype=np.int16)
     sig = np.array([s for _, s in levels], dtype=np.float32)
     idx = accepted

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, significant_clusters
+from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, face_extent_ok,
+                       edge_distance, face_normals, face_one_sided, face_votes, significant_clusters)
 from .clustering import cluster_lines
 from .flatness import is_flat
 from .gauss_map import triangle_lines
@@ -33,14 +34,15 @@ def block_size(k: int) -> int:
     return max(16, BLOCK_BYTES // (8 * n * n))
 
 
-def test_points(points: np.ndarray, neighbours: np.ndarray, which: np.ndarray, k: int,
-                sigma: float, params: Parameters, progress: Progress,
-                flatness: bool = False) -> TestResult:
+def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
+                which: np.ndarray, k: int, sigma: float, params: Parameters,
+                progress: Progress, flatness: float | None = None) -> TestResult:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
-    points (N, 3) float64 in the normalised frame; neighbours (N, >= k).
-    With ``flatness`` the flatness test runs first, and flat points are no
-    feature without being clustered (the first pass of §3 and §4.3).
+    points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
+    spacing (N,) the local sample spacing. With ``flatness`` (a threshold in
+    radians) the flatness test runs first, and flat points are no feature
+    without being clustered (the first pass of §3 and §4.3).
     """
     m = len(which)
     feat = np.zeros(m, dtype=bool)
@@ -54,22 +56,37 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, which: np.ndarray, k
         nbr = neighbours[centres, :k]
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         todo = np.arange(len(centres))
-        if flatness:
-            todo = np.flatnonzero(~is_flat(lines, valid, params.flatness_deg))
+        if flatness is not None:
+            todo = np.flatnonzero(~is_flat(lines, valid, flatness))
             if not todo.size:
                 continue
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
         labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
+        # One cluster more than the maximum is kept, since the face test below
+        # may still drop one.
         count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
-                                                  params.max_clusters)
-        hit = (count >= 2) & (count <= params.max_clusters)
+                                                  params.max_clusters + 1,
+                                                  params.min_cluster_relative)
         out = np.arange(sel.start, sel.stop)[todo]
-        feat[out] = hit
+        h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
+        if not h.size:
+            continue
+        offsets = points[nbr[h]] - points[centres[h]][:, None, :]
+        votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
+        faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
+        normals = face_normals(lines[h], valid[h], labels[h], top[h])
+        faces &= face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
+        n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
+        hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
+        # On the feature, not beside it: p must lie near the line where two of
+        # its faces meet.
+        near = edge_distance(offsets, votes, faces, 2) <= params.max_edge_distance * spacing[centres[h]]
+        hit &= near
+        feat[out[h]] = hit
         if hit.any():
-            h = np.flatnonzero(hit)
-            offsets = points[nbr[h]] - points[centres[h]][:, None, :]
-            angle[out[h]] = dihedral_angles(offsets, lines[h], valid[h], labels[h],
-                                            top[h], top_ok[h])
-            kind[out[h]] = np.where(count[h] >= 3, KIND_CORNER, KIND_EDGE)
+            g = np.flatnonzero(hit)
+            angle[out[h[g]]] = dihedral_angles(offsets[g], lines[h[g]], valid[h[g]], labels[h[g]],
+                                               top[h[g]], faces[g], votes[g])
+            kind[out[h[g]]] = np.where(n_faces[g] >= 3, KIND_CORNER, KIND_EDGE)
     kind[~feat] = KIND_NONE
     return TestResult(feat, kind, angle)

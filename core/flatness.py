@@ -3,9 +3,15 @@
 "If the lines passing through p and spanned by n_ij with i < j are all almost
 parallel, then the underlying surface is nearly flat at p." The test takes
 the median direction of the lines, the principal axis of their orientation
-tensor Σ u uᵀ (the axial analogue of a mean direction), and the RMS of the
-lines' angles to it. Below the threshold (15 % of 90°, about 13°) the point is
-flat and no feature candidate.
+tensor Σ u uᵀ (the axial analogue of a mean direction), and the *median* of
+the lines' angles to it. Below the threshold (15 % of 90°, about 13°) the
+point is flat and no feature candidate.
+
+The paper speaks of the "standard deviation of these angles". We take the
+median instead: the normal of a triangle with a short or steep edge is
+dominated by position noise, so on a noisy plane a few such lines make the
+RMS large while most lines agree; the median is what the bulk of the lines
+says (see core/noise.py for the rest of the noise handling).
 """
 
 from __future__ import annotations
@@ -24,18 +30,18 @@ def principal_axes(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def line_deviation(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """(B,) RMS angle (radians) of the valid lines to their principal axis;
+    """(B,) median angle (radians) of the valid lines to their principal axis;
     +inf where fewer than 3 lines are valid (no direction can be trusted)."""
     w = valid.astype(np.float64)
     axis = principal_axes(lines, w)
     cos = np.abs(np.einsum("bnd,bd->bn", lines, axis))
-    angle = np.arccos(np.clip(cos, 0.0, 1.0))
-    count = w.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rms = np.sqrt((w * angle ** 2).sum(axis=1) / count)
-    return np.where(count >= 3, rms, np.inf)
+    angle = np.where(valid, np.arccos(np.clip(cos, 0.0, 1.0)), np.inf)
+    count = valid.sum(axis=1)
+    angle.sort(axis=1)
+    mid = np.take_along_axis(angle, np.maximum((count - 1) // 2, 0)[:, None], axis=1)[:, 0]
+    return np.where(count >= 3, mid, np.inf)
 
 
-def is_flat(lines: np.ndarray, valid: np.ndarray, threshold_deg: float) -> np.ndarray:
-    """(B,) True where the neighbourhood passes the flatness test."""
-    return line_deviation(lines, valid) < np.radians(threshold_deg)
+def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
+    """(B,) True where the neighbourhood passes the flatness test (threshold in radians)."""
+    return line_deviation(lines, valid) < threshold

@@ -43,3 +43,19 @@ def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
     keep = np.ones_like(is_self)
     keep[np.arange(n), first_self] = False
     return idx[keep].reshape(n, k)
+
+
+def local_spacing(points: np.ndarray, neighbours: np.ndarray, around: int = 8) -> np.ndarray:
+    """(N,) the local sample spacing: the median, over a point and its
+    ``around`` nearest neighbours, of their distances to their nearest other
+    point. Same unit as ``points``; robust to duplicates and to a few outliers."""
+    nearest = np.linalg.norm(points[neighbours[:, 0]] - points, axis=1)
+    ring = np.concatenate([nearest[:, None], nearest[neighbours[:, :around]]], axis=1)
+    # Exact duplicates have a nearest distance of 0; they say nothing of the spacing.
+    ring = np.where(ring > 0, ring, np.nan)
+    with np.errstate(all="ignore"):
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            spacing = np.nanmedian(ring, axis=1)
+    return np.where(np.isfinite(spacing), spacing, 0.0)

@@ -60,6 +60,35 @@ class Parameters:
     #: about a quarter of the neighbours (m = 5 of 20) and drops the scattered
     #: lines of triangles that straddle two faces.
     min_cluster_share: float = 0.05
+    #: ... and at least this share of the largest cluster: the paper's faces
+    #: give "clusters of O(k²/4) identical points" against sparse noise (§3,
+    #: Fig. 3), so a cluster far smaller than the largest face is noise, such
+    #: as the smeared lines of a face seen from one sample off it.
+    min_cluster_relative: float = 0.3
+    #: A cluster is a face only when its neighbours spread in two directions:
+    #: the second principal variance of their positions at least this share of
+    #: the first. Our addition: it rejects the plane through p and one row of
+    #: the other face, which makes points beside acute edges look like features.
+    min_face_extent: float = 0.05
+    #: A face's plane must have the other faces' points on one side: at most
+    #: this share of their signed distance on the minority side. Our addition:
+    #: a plane that cuts through the wedge is no face of it (see
+    #: analysis.face_one_sided).
+    max_face_mix: float = 0.2
+    #: A feature point lies on the feature: within this many local sample
+    #: spacings of the line where two of its faces meet (planes fitted to the
+    #: faces' neighbours). Our addition: it keeps the "sparse set of points
+    #: lying on the sharp feature" that §4.2 asks for (requirement 2) when
+    #: noise blurs the Gauss map.
+    max_edge_distance: float = 0.6
+
+    # ---- noise floor (core/noise.py; our addition, see there for why)
+    #: ν(k) is this quantile, over the points, of their lines' median spread.
+    noise_quantile: float = 0.25
+    #: σ is never below this multiple of the lines' noise spread ν(k).
+    noise_sigma_factor: float = 2.5
+    #: The flatness threshold is never below this multiple of ν(k).
+    noise_flatness_factor: float = 3.8
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
     #: not treat degenerate triangles).

@@ -105,6 +105,26 @@ def cube_with_hole(spacing: float = 0.25, size: float = 12.0, radius: float = 3.
     return points.astype(np.float64), truth
 
 
+def distance_to_cube_with_hole_features(points: np.ndarray, size: float = 12.0,
+                                        radius: float = 3.5) -> np.ndarray:
+    """(N,) exact distance of each point to the feature curves of
+    :func:`cube_with_hole`: its 12 edges (segments) and its 2 rim circles."""
+    h = size / 2
+    p = np.asarray(points, dtype=np.float64)
+    best = np.full(len(p), np.inf)
+    for axis in range(3):
+        u, v = [a for a in range(3) if a != axis]
+        t = np.clip(p[:, axis], -h, h)
+        for su in (-h, h):
+            for sv in (-h, h):
+                d = np.sqrt((p[:, axis] - t) ** 2 + (p[:, u] - su) ** 2 + (p[:, v] - sv) ** 2)
+                best = np.minimum(best, d)
+    rho = np.hypot(p[:, 0], p[:, 1])
+    for z in (-h, h):
+        best = np.minimum(best, np.hypot(rho - radius, p[:, 2] - z))
+    return best
+
+
 def sphere_patch(n: int = 2000, radius: float = 1.0, cap_deg: float = 60.0, seed: int = 0):
     """Points spread evenly (Fibonacci lattice) on a spherical cap: curved, no feature."""
     k = np.arange(n) + 0.5

@@ -80,13 +80,13 @@ def test_a_plane_is_flat_and_an_edge_is_not():
     plane = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
     centre = int(np.argmin(np.linalg.norm(plane, axis=1)))
     lines, valid = _lines_at(plane, centre, 20)
-    assert is_flat(lines, valid, 13.5)[0]
+    assert is_flat(lines, valid, np.radians(13.5))[0]
     assert line_deviation(lines, valid)[0] < 1e-6
 
     points, truth = shapes.cube(20)
     edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
     lines, valid = _lines_at(points, edge, 20)
-    assert not is_flat(lines, valid, 13.5)[0]
+    assert not is_flat(lines, valid, np.radians(13.5))[0]
 
 
 def _clusters(points, index, k=20, sigma=0.3):
