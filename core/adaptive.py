@@ -54,18 +54,20 @@ class LevelCache:
                                                 k, sigma, self.params, self.progress))
 
 
-def refine(cache: LevelCache, candidates: np.ndarray, progress: Progress) -> tuple[np.ndarray, np.ndarray]:
-    """Run §4.3 on the first-pass candidates (N,) bool.
+def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
+           progress: Progress) -> tuple[np.ndarray, np.ndarray]:
+    """Run §4.3 on the first-pass candidates (N,) bool, each accepted at the
+    level ``accepted`` (N,) int.
 
-    Returns the surviving features (N,) bool and, per point, the level at which
-    it was last tested and accepted (N,) int (0 for the first pass).
+    Returns the surviving features (N,) bool and, per point, the highest level
+    at which it was tested and accepted (N,) int.
     """
     params = cache.params
     ks = np.array([k for k, _ in cache.levels])
     top_level = len(cache.levels) - 1
     cand = candidates.copy()
-    level = np.zeros(len(cand), dtype=np.int64)       # the neighbourhood's current (k, σ)
-    accepted = np.zeros(len(cand), dtype=np.int64)    # the last level a point passed
+    level = accepted.copy()                            # the neighbourhood's current (k, σ)
+    accepted = accepted.copy()                         # the highest level a point passed
     nbr = cache.neighbours
     start_count = max(int(cand.sum()), 1)
     for _ in range(params.max_iterations):

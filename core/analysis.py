@@ -122,28 +122,37 @@ def face_one_sided(offsets: np.ndarray, votes: np.ndarray, normals: np.ndarray,
     return ok
 
 
-def edge_distance(offsets: np.ndarray, votes: np.ndarray, faces: np.ndarray,
-                  min_votes: int) -> np.ndarray:
-    """(B,) distance from p to the nearest line where two of its faces meet.
+def face_planes(offsets: np.ndarray, votes: np.ndarray, faces: np.ndarray,
+                min_votes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares planes of the faces, through their neighbours.
 
-    Each face is fitted as a plane to its neighbours (those with at least
-    ``min_votes`` lines in its cluster; p itself is left out, so that noise
-    on p does not pull the planes towards it). With p at the origin and the
-    planes n_a·x = d_a, n_b·x = d_b, the squared distance from p to their line
-    of intersection is rᵀ G⁻¹ r, with r = (d_a, d_b) and G the Gram matrix of
-    the normals. +inf where fewer than two faces are usable. Same unit as
-    ``offsets``.
+    A face's neighbours are those with at least ``min_votes`` lines in its
+    cluster; p itself is left out, so that noise on p does not pull the
+    planes towards it. Returns ``member`` (B, k, m) bool, ``normal`` (B, m, 3),
+    ``offset`` (B, m) with the plane n·x = offset (p at the origin), and
+    ``usable`` (B, m): faces with at least three neighbours.
     """
-    B, k, m = votes.shape
-    w = ((votes >= min_votes) & faces[:, None, :]).astype(np.float64)        # (B, k, m)
+    member = (votes >= min_votes) & faces[:, None, :]                      # (B, k, m)
+    w = member.astype(np.float64)
     count = w.sum(axis=1)                                                   # (B, m)
     centroid = np.einsum("bkm,bkd->bmd", w, offsets) / np.maximum(count, 1)[:, :, None]
     centred = offsets[:, None, :, :] - centroid[:, :, None, :]              # (B, m, k, 3)
     cov = np.einsum("bkm,bmki,bmkj->bmij", w, centred, centred)
     _, vec = np.linalg.eigh(cov)
     normal = vec[..., 0]                                                    # (B, m, 3)
-    d = np.einsum("bmd,bmd->bm", normal, centroid)                          # (B, m)
-    usable = faces & (count >= 3)
+    offset = np.einsum("bmd,bmd->bm", normal, centroid)
+    return member, normal, offset, faces & (count >= 3)
+
+
+def edge_distance(normal: np.ndarray, offset: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(B,) distance from p (the origin) to the nearest line where two face
+    planes meet; +inf where fewer than two faces are usable.
+
+    With the planes n_a·x = d_a and n_b·x = d_b, the squared distance from the
+    origin to their line of intersection is rᵀ G⁻¹ r, with r = (d_a, d_b) and
+    G the Gram matrix of the two normals.
+    """
+    B, m = usable.shape
     best = np.full(B, np.inf)
     for a in range(m):
         for b in range(a + 1, m):
@@ -153,11 +162,36 @@ def edge_distance(offsets: np.ndarray, votes: np.ndarray, faces: np.ndarray,
             c = np.einsum("bd,bd->b", normal[:, a], normal[:, b])
             det = 1.0 - c * c
             ok &= det > 1e-6
-            da, db = d[:, a], d[:, b]
+            da, db = offset[:, a], offset[:, b]
             with np.errstate(invalid="ignore", divide="ignore"):
                 q = (da * da - 2 * c * da * db + db * db) / det
             best = np.where(ok, np.minimum(best, np.sqrt(np.maximum(q, 0.0))), best)
     return best
+
+
+def split_gain(offsets: np.ndarray, member: np.ndarray, normal: np.ndarray,
+               offset: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(B,) how much better the faces' planes fit their neighbours than one plane.
+
+    The RMS distance of the faces' neighbours to one least-squares plane,
+    over their RMS distance to the nearest of their own faces' planes. A
+    true crease is explained by its faces down to the noise, so the gain is
+    large (unbounded on exact data); one noisy plane split into fragments
+    gains almost nothing. Scale-free: a ratio of lengths.
+    """
+    use = member & usable[:, None, :]
+    inside = use.any(axis=2)                                                # (B, k)
+    w = inside.astype(np.float64)
+    count = np.maximum(w.sum(axis=1), 1.0)
+    mean = np.einsum("bk,bkd->bd", w, offsets) / count[:, None]
+    centred = offsets - mean[:, None, :]
+    cov = np.einsum("bk,bki,bkj->bij", w, centred, centred) / count[:, None, None]
+    one = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
+    dist = np.abs(np.einsum("bkd,bmd->bkm", offsets, normal) - offset[:, None, :])
+    dist = np.where(use, dist, np.inf).min(axis=2)
+    two = np.sqrt((np.where(inside, dist, 0.0) ** 2).sum(axis=1) / count)
+    scale = np.sqrt((centred ** 2).sum(axis=2).max(axis=1)) + 1e-300
+    return one / np.maximum(two, 1e-9 * scale)
 
 
 def dihedral_angles(offsets: np.ndarray, lines: np.ndarray, valid: np.ndarray,

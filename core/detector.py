@@ -14,12 +14,14 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .adaptive import LevelCache, refine
 from .feature_test import test_points
 from .analysis import KIND_CORNER, KIND_EDGE
-from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame
-from .noise import noise_floor
+from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
+                             strided_neighbours)
+from .noise import choose_stride, noise_floor
 from .parameters import Parameters
 from .progress import Cancelled, Progress
 
@@ -95,8 +97,13 @@ def detect(points, params: Parameters = Parameters(),
     frame = normalised_frame(p)
 
     prog.stage(0.0, 0.05)
-    neighbours = nearest_neighbours(frame, params.k)
+    tree = cKDTree(frame)
+    neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
     spacing = local_spacing(frame, neighbours)
+    stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
+                              params.noise_quantile, np.radians(params.noise_target_deg))
+    if stride > 1:
+        neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
     nominal = params.levels()
     floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
                         params.noise_quantile)
@@ -111,8 +118,19 @@ def detect(points, params: Parameters = Parameters(),
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
     if params.method == "adaptive":
+        # "One has to initialize the iteration with a set of parameters which
+        # won't neglect possible features" (§5): a non-flat point that is no
+        # feature at k0 may still be one at k_min, where a neighbourhood is
+        # small enough not to span two nearby features (a groove's two rims).
+        last = len(levels) - 1
+        if last > 0:
+            retry = np.flatnonzero(~first.flat & ~first.is_feature)
+            cache.ensure(last, retry)
+            small = retry[cache.feature[last, retry]]
+            features[small] = True
+            accepted[small] = last
         prog.stage(0.7, 1.0)
-        features, accepted = refine(cache, features, prog)
+        features, accepted = refine(cache, features, accepted, prog)
     prog.finish()
 
     ks = np.array([k for k, _ in levels], dtype=np.int16)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, face_extent_ok,
-                       edge_distance, face_normals, face_one_sided, face_votes, significant_clusters)
+                       edge_distance, face_normals, face_planes, split_gain, face_one_sided, face_votes, significant_clusters)
 from .clustering import cluster_lines
 from .flatness import is_flat
 from .gauss_map import triangle_lines
@@ -23,10 +23,12 @@ BLOCK_BYTES = 48 * 2 ** 20
 
 @dataclass
 class TestResult:
-    """Per tested point: feature or not, kind (0/1/2) and dihedral angle (°)."""
+    """Per tested point: feature or not, kind (0/1/2), dihedral angle (°), and
+    whether it passed the flatness test (only set when that test ran)."""
     is_feature: np.ndarray
     kind: np.ndarray
     angle: np.ndarray
+    flat: np.ndarray
 
 
 def block_size(k: int) -> int:
@@ -48,6 +50,7 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
     feat = np.zeros(m, dtype=bool)
     kind = np.zeros(m, dtype=np.int8)
     angle = np.full(m, 180.0, dtype=np.float32)
+    flat = np.zeros(m, dtype=bool)
     step = block_size(k)
     for start in range(0, m, step):
         progress.tick(start / max(m, 1))
@@ -57,7 +60,9 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         todo = np.arange(len(centres))
         if flatness is not None:
-            todo = np.flatnonzero(~is_flat(lines, valid, flatness))
+            level_flat = is_flat(lines, valid, flatness)
+            flat[sel] = level_flat
+            todo = np.flatnonzero(~level_flat)
             if not todo.size:
                 continue
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
@@ -80,8 +85,10 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
         hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
         # On the feature, not beside it: p must lie near the line where two of
         # its faces meet.
-        near = edge_distance(offsets, votes, faces, 2) <= params.max_edge_distance * spacing[centres[h]]
-        hit &= near
+        member, normal, offset, usable = face_planes(offsets, votes, faces, 2)
+        hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
+        if params.min_split_gain > 0:
+            hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
         feat[out[h]] = hit
         if hit.any():
             g = np.flatnonzero(hit)
@@ -89,4 +96,4 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                                                top[h[g]], faces[g], votes[g])
             kind[out[h[g]]] = np.where(n_faces[g] >= 3, KIND_CORNER, KIND_EDGE)
     kind[~feat] = KIND_NONE
-    return TestResult(feat, kind, angle)
+    return TestResult(feat, kind, angle, flat)

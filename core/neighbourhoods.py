@@ -7,6 +7,8 @@ never queries again.
 
 from __future__ import annotations
 
+from typing import Callable, Optional
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -24,16 +26,32 @@ def normalised_frame(points: np.ndarray) -> np.ndarray:
     return centred / radius if radius > 0 else centred
 
 
-def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
+#: Points per kd-tree query call, so that progress and cancel checks come often.
+QUERY_CHUNK = 32768
+
+
+def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
+                   tick: Optional[Callable[[float], None]]) -> np.ndarray:
+    out = np.empty((len(query), width), dtype=np.int64)
+    for start in range(0, len(query), QUERY_CHUNK):
+        if tick is not None:
+            tick(start / len(query))
+        stop = min(start + QUERY_CHUNK, len(query))
+        _, idx = tree.query(query[start:stop], k=k, workers=-1)
+        out[start:stop] = np.asarray(idx).reshape(stop - start, width)
+    return out
+
+
+def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
+                       tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
     """(N, k) int64 indices of each point's k nearest other points, nearest first.
 
     The point itself is never among its neighbours, even where duplicates make
-    the tree return a copy first.
+    the tree return a copy first. ``tick`` is called with the fraction done.
     """
     n = len(points)
-    tree = cKDTree(points)
-    _, idx = tree.query(points, k=k + 1, workers=-1)
-    idx = np.asarray(idx, dtype=np.int64).reshape(n, k + 1)
+    tree = cKDTree(points) if tree is None else tree
+    idx = _chunked_query(tree, points, k + 1, k + 1, tick)
     is_self = idx == np.arange(n)[:, None]
     # With duplicates the point itself may fall outside the k+1 returned; then
     # the farthest entry is the one to drop.
@@ -45,17 +63,39 @@ def nearest_neighbours(points: np.ndarray, k: int) -> np.ndarray:
     return idx[keep].reshape(n, k)
 
 
-def local_spacing(points: np.ndarray, neighbours: np.ndarray, around: int = 8) -> np.ndarray:
-    """(N,) the local sample spacing: the median, over a point and its
-    ``around`` nearest neighbours, of their distances to their nearest other
-    point. Same unit as ``points``; robust to duplicates and to a few outliers."""
-    nearest = np.linalg.norm(points[neighbours[:, 0]] - points, axis=1)
-    ring = np.concatenate([nearest[:, None], nearest[neighbours[:, :around]]], axis=1)
-    # Exact duplicates have a nearest distance of 0; they say nothing of the spacing.
-    ring = np.where(ring > 0, ring, np.nan)
-    with np.errstate(all="ignore"):
-        import warnings
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            spacing = np.nanmedian(ring, axis=1)
-    return np.where(np.isfinite(spacing), spacing, 0.0)
+def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray,
+                       k: int, stride: int,
+                       tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
+    """(M, k) every ``stride``-th of the k·stride nearest neighbours of the
+    points ``query`` (whose own indices are ``query_index``), nearest first.
+
+    A neighbourhood of the same size k spread over a larger disc: its
+    triangles are about √stride times longer, so position noise tilts their
+    normals that much less (see core/noise.py). stride 1 is the plain kNN.
+    """
+    ranks = [1 + stride * j for j in range(1, k + 1)]      # rank 1 is the point itself
+    idx = _chunked_query(tree, query, ranks, k, tick)
+    # With duplicates the point itself can sit at a later rank; any later
+    # entry then stands in for it (a copy or a near point, harmless either way).
+    is_self = idx == query_index[:, None]
+    if is_self.any():
+        rows, cols = np.nonzero(is_self)
+        idx[rows, cols] = idx[rows, np.where(cols + 1 < k, cols + 1, cols - 1)]
+    return idx
+
+
+def local_spacing(points: np.ndarray, neighbours: np.ndarray, ring: int = 12,
+                  around: int = 8) -> np.ndarray:
+    """(N,) the local sample spacing: the side of the square of surface that
+    one sample stands for, sqrt(π r² / ring), with r the distance to the
+    ``ring``-th nearest neighbour; the median of that over a point and its
+    ``around`` nearest neighbours. A grid of step h gives about h, and so does
+    a random sampling of the same density (whose nearest-neighbour distance
+    is only half of that). Same unit as ``points``.
+    """
+    ring = min(ring, neighbours.shape[1])
+    r = np.linalg.norm(points[neighbours[:, ring - 1]] - points, axis=1)
+    per_point = r * np.sqrt(np.pi / ring)
+    around = min(around, neighbours.shape[1])
+    values = np.concatenate([per_point[:, None], per_point[neighbours[:, :around]]], axis=1)
+    return np.median(values, axis=1)

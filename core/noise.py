@@ -25,23 +25,65 @@ from __future__ import annotations
 
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from .flatness import line_deviation
 from .gauss_map import triangle_lines
+from .neighbourhoods import strided_neighbours
 
-#: Points sampled for the estimate; enough for a stable median, cheap at any N.
+#: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
 SAMPLE_POINTS = 4000
+#: Neighbourhood strides tried, in order, when the noise floor is too high.
+STRIDES = (1, 2, 3, 4, 6, 8, 12, 16)
+
+
+def noise_sample(n: int) -> np.ndarray:
+    """A deterministic, evenly strided sample of point indices."""
+    return np.arange(0, n, max(1, n // SAMPLE_POINTS))
 
 
 def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
-                min_sine: float, quantile: float) -> dict[int, float]:
+                min_sine: float, quantile: float, sample: np.ndarray | None = None
+                ) -> dict[int, float]:
     """ν(k) in radians for each k in ``ks``: the ``quantile`` over a sample of
-    points of the median angle of their lines to the principal axis."""
-    n = len(points)
-    sample = np.arange(0, n, max(1, n // SAMPLE_POINTS))
+    points of the median angle of their lines to the principal axis.
+
+    neighbours: (N, >= max ks) for the whole cloud, or (len(sample), ...) rows
+    for the sample alone when ``sample`` is given.
+    """
+    if sample is None:
+        sample = noise_sample(len(points))
+        rows = neighbours[sample]
+    else:
+        rows = neighbours
     out = {}
     for k in sorted(set(ks)):
-        lines, valid = triangle_lines(points, sample, neighbours[sample], k, min_sine)
+        lines, valid = triangle_lines(points, sample, rows, k, min_sine)
         dev = line_deviation(lines, valid)
         dev = dev[np.isfinite(dev)]
         out[k] = float(np.quantile(dev, quantile)) if dev.size else 0.0
     return out
+
+
+def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
+                  quantile: float, target: float) -> tuple[int, float]:
+    """The smallest neighbourhood stride whose noise floor ν(k) is at most
+    ``target`` radians (or the quietest one tried), and that floor.
+
+    A clean or mildly noisy cloud keeps stride 1, the paper's k nearest
+    neighbours. A very noisy one gets its k neighbours spread over a wider
+    disc, so that its Gauss map says more of the surface than of the noise.
+    """
+    n = len(points)
+    sample = noise_sample(n)
+    best = (1, np.inf)
+    for stride in STRIDES:
+        if k * stride + 1 > n:
+            break
+        rows = strided_neighbours(tree, points[sample], sample, k, stride)
+        nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample)[k]
+        if nu < best[1]:
+            best = (stride, nu)
+        if nu <= target:
+            return stride, nu
+    return best

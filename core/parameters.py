@@ -81,6 +81,9 @@ class Parameters:
     #: lying on the sharp feature" that §4.2 asks for (requirement 2) when
     #: noise blurs the Gauss map.
     max_edge_distance: float = 0.6
+    #: The faces' planes must fit their neighbours this many times better
+    #: (RMS) than one plane does (see analysis.split_gain); 0 turns it off.
+    min_split_gain: float = 3.0
 
     # ---- noise floor (core/noise.py; our addition, see there for why)
     #: ν(k) is this quantile, over the points, of their lines' median spread.
@@ -88,7 +91,11 @@ class Parameters:
     #: σ is never below this multiple of the lines' noise spread ν(k).
     noise_sigma_factor: float = 2.5
     #: The flatness threshold is never below this multiple of ν(k).
-    noise_flatness_factor: float = 3.8
+    noise_flatness_factor: float = 2.5
+    #: Where ν(k) exceeds this (degrees), the k neighbours are taken as every
+    #: s-th of the k·s nearest, with the smallest stride s that brings ν(k)
+    #: down to it: a wider disc whose triangles noise tilts less.
+    noise_target_deg: float = 10.0
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
     #: not treat degenerate triangles).

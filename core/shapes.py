@@ -141,11 +141,19 @@ def bounding_radius(points: np.ndarray) -> float:
     return float(np.sqrt(((points - c) ** 2).sum(axis=1).max()))
 
 
-def jitter(points: np.ndarray, percent: float, seed: int = 0) -> np.ndarray:
+#: Table 2's model: "All points are lying in a ball of radius R = 8.5 ...
+#: Distance between neighboring points is 0.25", so R is 34 spacings.
+PAPER_RADIUS_IN_SPACINGS = 8.5 / 0.25
+
+
+def jitter(points: np.ndarray, percent: float, seed: int = 0,
+           radius: float | None = None) -> np.ndarray:
     """Move each point by a random vector uniform in a ball of radius
-    ``percent`` % of the bounding radius (Table 2's noise model)."""
+    ``percent`` % of ``radius`` (Table 2's noise model). ``radius`` defaults
+    to the cloud's bounding radius; pass ``PAPER_RADIUS_IN_SPACINGS * spacing``
+    for the paper's absolute noise at a given spacing."""
     rng = np.random.default_rng(seed)
-    r = percent / 100.0 * bounding_radius(points)
+    r = percent / 100.0 * (bounding_radius(points) if radius is None else radius)
     d = rng.normal(size=points.shape)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     return points + d * (r * rng.random(len(points)) ** (1 / 3))[:, None]

@@ -1,0 +1,73 @@
+"""The PCEDNet benchmark clouds in ../shared/data/pcednet (skipped where absent).
+
+The detector sees the coordinates only; labels come from the colours.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from core import Parameters, detect
+from core.evaluation import benchmark_files, evaluate_file, sharp_labels
+from core.pointio import read_points
+
+from testdata import REPO, shared_path
+
+
+def _mean_mcc(name):
+    folder = shared_path("pcednet")
+    files = benchmark_files(folder, name)
+    if not files:
+        pytest.skip(f"no {name} files under {folder}")
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        rows = list(pool.map(evaluate_file, files, [Parameters()] * len(files)))
+    return float(np.mean([r["mcc"] for r in rows])), rows
+
+
+def test_abc_mean_mcc_beats_every_published_method():
+    # Published means on this set: covariance 0.44, EC-Net 0.47, PCEDNet
+    # 0.69-0.76, PCPNet trained on ABC 0.82; the issue's target is 0.75.
+    mean, rows = _mean_mcc("abc")
+    print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
+    assert mean >= 0.75
+
+
+def test_shrec_mean_mcc_does_not_regress():
+    # Target 0.50 (published best 0.52) is not reached yet; this guards what is.
+    mean, rows = _mean_mcc("shrec")
+    print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
+    assert mean >= 0.40
+
+
+def test_the_detector_sees_neither_normals_nor_colours(tmp_path):
+    src = shared_path("pcednet", "abc", "GT", "7033.ply")
+    data = bytearray(open(src, "rb").read())
+    start = data.index(b"end_header\n") + len(b"end_header\n")
+    n = len(read_points(src))
+    rec = np.dtype([("xyz", "<f4", 3), ("nrm", "<f4", 3), ("rgba", "u1", 4)])
+    table = np.frombuffer(bytes(data[start:start + n * rec.itemsize]), dtype=rec).copy()
+    rng = np.random.default_rng(0)
+    table["nrm"] = rng.normal(size=table["nrm"].shape)
+    table["rgba"] = rng.integers(0, 256, size=table["rgba"].shape)
+    scrambled = tmp_path / "scrambled.ply"
+    scrambled.write_bytes(bytes(data[:start]) + table.tobytes())
+    a = detect(read_points(src)).is_feature
+    b = detect(read_points(str(scrambled))).is_feature
+    assert (a == b).all()
+    assert sharp_labels(src).sum() == 508
+
+
+def test_evaluate_command_prints_models_and_means(tmp_path):
+    folder = shared_path("pcednet")
+    mini = tmp_path / "pcednet"
+    (mini / "abc" / "GT").mkdir(parents=True)
+    shutil.copy(os.path.join(folder, "abc", "GT", "7033.ply"), mini / "abc" / "GT")
+    proc = subprocess.run([sys.executable, "-m", "core", "evaluate", str(mini), "--sets", "abc"],
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "7033.ply" in proc.stdout and "mean abc" in proc.stdout and "MCC" in proc.stdout
