@@ -4,20 +4,33 @@ kind and dihedral angle.
 "All clusters containing only a few points are discarded ... If two, three or
 four clusters remain, we decide that the point belongs to a sharp feature."
 Our explicit, scale-free rule for "a few": a cluster counts when it holds at
-least ``min_share`` of the point's valid lines (see Parameters.min_cluster_share).
-Lines make opposite clusters one cluster by construction.
+least ``min_share`` of the point's valid lines, at least three lines, and at
+least ``min_relative`` of the largest cluster (Parameters.min_cluster_share,
+min_cluster_relative). Lines make opposite clusters one cluster by
+construction.
 
-The kind is an edge for 2 clusters and a corner for 3 or more.
+A cluster that counts is a face only if it passes two geometric tests on the
+neighbours that carry it (our additions, each a ratio and so scale-free):
+they spread in two directions (:func:`face_extent_ok`), and the other faces'
+neighbours lie on one side of its plane (:func:`face_one_sided`). A feature
+point then lies near the line where two face planes meet
+(:func:`edge_distance`), and those planes explain its neighbours much better
+than one plane does (:func:`split_gain`). These keep the paper's aim, "a
+relatively sparse set of points lying on the sharp feature" (§4.2), under
+noise and at acute angles.
+
+The kind is an edge for 2 faces and a corner for 3 or more that differ
+(:func:`distinct_faces`).
 
 The dihedral angle comes from the neighbours' positions, not from the lines
 alone: the lines of two faces meet at the angle φ = min(α, 180° − α), so 45°
 and 135° edges look alike on the Gauss sphere. Each neighbour is assigned to
-the cluster holding most of its lines; for the two largest clusters with line
-directions n_A and n_B, the edge runs along e = n_A × n_B, and each face's
+the cluster holding most of its lines; for two faces with line directions
+n_A and n_B, the edge runs along e = n_A × n_B, and each face's
 direction away from the edge is the mean of its neighbours' offsets projected
 into the face and across e. The dihedral angle α is the angle between those
 two directions, in degrees from 0 to 180 (180 = flat). At a corner the
-smallest angle over the pairs of its largest faces is reported.
+smallest angle over the pairs of its faces is reported.
 """
 
 from __future__ import annotations
@@ -194,19 +207,35 @@ def split_gain(offsets: np.ndarray, member: np.ndarray, normal: np.ndarray,
     return one / np.maximum(two, 1e-9 * scale)
 
 
-def dihedral_angles(offsets: np.ndarray, lines: np.ndarray, valid: np.ndarray,
-                    labels: np.ndarray, top: np.ndarray, top_ok: np.ndarray,
-                    votes: np.ndarray) -> np.ndarray:
-    """(B,) float dihedral angle in degrees of the faces named by ``top``.
+def distinct_faces(normals: np.ndarray, faces: np.ndarray, min_angle: float) -> np.ndarray:
+    """(B,) the number of faces left when a face whose normal is within
+    ``min_angle`` (radians, as lines) of a larger face's is counted with it.
 
-    offsets: (B, k, 3) neighbour positions relative to p; lines, valid, labels:
-    the point's Gauss map (B, n, ...) at the same k; top/top_ok from
-    :func:`significant_clusters`; votes from :func:`face_votes`. 180 where
-    fewer than two faces are found.
+    A curved face (the wall of a hole) seen at a small σ splits into
+    neighbouring clusters; they are one surface, so a rim stays an edge and
+    only a meeting of truly different faces is a corner.
+    """
+    m = faces.shape[1]
+    duplicate = np.zeros_like(faces)
+    for b in range(1, m):
+        for a in range(b):
+            cos = np.abs(np.einsum("bd,bd->b", normals[:, a], normals[:, b]))
+            close = np.arccos(np.clip(cos, 0.0, 1.0)) < min_angle
+            duplicate[:, b] |= faces[:, a] & ~duplicate[:, a] & faces[:, b] & close
+    return (faces & ~duplicate).sum(axis=1)
+
+
+def dihedral_angles(offsets: np.ndarray, normals: np.ndarray, top_ok: np.ndarray,
+                    votes: np.ndarray) -> np.ndarray:
+    """(B,) float dihedral angle in degrees between the faces.
+
+    offsets: (B, k, 3) neighbour positions relative to p; normals: (B, m, 3)
+    the faces' line directions (:func:`face_normals`); top_ok: (B, m) which
+    faces count; votes: (B, k, m) from :func:`face_votes`. 180 where fewer
+    than two faces are found.
     """
     B = offsets.shape[0]
-    m = top.shape[1]
-    normals = face_normals(lines, valid, labels, top)
+    m = top_ok.shape[1]
     owner = votes.argmax(axis=2)                                           # (B, k)
     owned = votes.max(axis=2) > 0
 

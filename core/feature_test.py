@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, face_extent_ok,
-                       edge_distance, face_normals, face_planes, split_gain, face_one_sided, face_votes, significant_clusters)
+from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, distinct_faces,
+                       edge_distance, face_extent_ok, face_normals, face_one_sided, face_planes,
+                       face_votes, significant_clusters, split_gain)
 from .clustering import cluster_lines
 from .flatness import is_flat
 from .gauss_map import triangle_lines
@@ -92,8 +93,8 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
         feat[out[h]] = hit
         if hit.any():
             g = np.flatnonzero(hit)
-            angle[out[h[g]]] = dihedral_angles(offsets[g], lines[h[g]], valid[h[g]], labels[h[g]],
-                                               top[h[g]], faces[g], votes[g])
-            kind[out[h[g]]] = np.where(n_faces[g] >= 3, KIND_CORNER, KIND_EDGE)
+            angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], faces[g], votes[g])
+            distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
+            kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
     kind[~feat] = KIND_NONE
     return TestResult(feat, kind, angle, flat)

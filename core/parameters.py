@@ -85,6 +85,12 @@ class Parameters:
     #: (RMS) than one plane does (see analysis.split_gain); 0 turns it off.
     min_split_gain: float = 3.0
 
+    #: A corner needs three faces whose normals differ pairwise by more than
+    #: this multiple of σ; closer faces are one curved surface split by the
+    #: clustering (see analysis.distinct_faces). Our addition; the paper
+    #: counts clusters only.
+    corner_min_angle_factor: float = 3.0
+
     # ---- noise floor (core/noise.py; our addition, see there for why)
     #: ν(k) is this quantile, over the points, of their lines' median spread.
     noise_quantile: float = 0.25

@@ -87,3 +87,15 @@ def test_table2_at_04_percent_noise_no_flat_point_is_flagged():
     assert to_curve.max() <= 1.5
     assert coverage >= 0.95
     assert result.is_feature.sum() < 1.1 * 748
+
+
+def test_cube_with_hole_rims_are_edges_and_only_cube_corners_are_corners():
+    points, truth = shapes.cube_with_hole()
+    result = detect(points)
+    rim = truth & (np.hypot(points[:, 0], points[:, 1]) < 4.0)
+    assert (result.kind[rim] == 1).all()
+    corner_region = (np.abs(points) > 6.0 - 0.3).sum(axis=1) == 3
+    assert (result.kind == 2).sum() >= 8
+    assert corner_region[result.kind == 2].all()
+    # The rim is a 90° edge, convex at the cap and the wall alike.
+    assert np.abs(np.median(result.angle[rim]) - 90) < 5
