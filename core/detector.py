@@ -101,12 +101,13 @@ def detect(points, params: Parameters = Parameters(),
     neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
     spacing = local_spacing(frame, neighbours)
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
-                              params.noise_quantile, np.radians(params.noise_target_deg))
+                              params.noise_quantile, np.radians(params.noise_target_deg),
+                              tick=prog.tick)
     if stride > 1:
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
     nominal = params.levels()
     floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
-                        params.noise_quantile)
+                        params.noise_quantile, tick=prog.tick)
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
     prog.stage(0.05, 0.7 if params.method == "adaptive" else 1.0)

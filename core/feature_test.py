@@ -19,7 +19,9 @@ from .parameters import Parameters
 from .progress import Progress
 
 #: Bytes one block's distance matrices may take; a block is B·n²·8 bytes.
-BLOCK_BYTES = 48 * 2 ** 20
+#: Small enough that building one block's matrices stays well under the
+#: 0.2 s between cancel checks.
+BLOCK_BYTES = 16 * 2 ** 20
 
 
 @dataclass

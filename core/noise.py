@@ -43,8 +43,8 @@ def noise_sample(n: int) -> np.ndarray:
 
 
 def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
-                min_sine: float, quantile: float, sample: np.ndarray | None = None
-                ) -> dict[int, float]:
+                min_sine: float, quantile: float, sample: np.ndarray | None = None,
+                tick=None) -> dict[int, float]:
     """ν(k) in radians for each k in ``ks``: the ``quantile`` over a sample of
     points of the median angle of their lines to the principal axis.
 
@@ -58,6 +58,8 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
         rows = neighbours
     out = {}
     for k in sorted(set(ks)):
+        if tick is not None:
+            tick()
         lines, valid = triangle_lines(points, sample, rows, k, min_sine)
         dev = line_deviation(lines, valid)
         dev = dev[np.isfinite(dev)]
@@ -66,7 +68,7 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
 
 
 def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
-                  quantile: float, target: float) -> tuple[int, float]:
+                  quantile: float, target: float, tick=None) -> tuple[int, float]:
     """The smallest neighbourhood stride whose noise floor ν(k) is at most
     ``target`` radians (or the quietest one tried), and that floor.
 
@@ -80,8 +82,10 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
     for stride in STRIDES:
         if k * stride + 1 > n:
             break
+        if tick is not None:
+            tick()
         rows = strided_neighbours(tree, points[sample], sample, k, stride)
-        nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample)[k]
+        nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample, tick=tick)[k]
         if nu < best[1]:
             best = (stride, nu)
         if nu <= target:
