@@ -17,15 +17,21 @@ def cube(n: int = 42, size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
 
     The features are the samples on its 12 edges and 8 corners (§5, Table 1).
     """
+    ijk, extreme = _cube_lattice(n)
+    points = (ijk / n - 0.5) * size
+    truth = extreme.sum(axis=1) >= 2
+    return points.astype(np.float64), truth
+
+
+def _cube_lattice(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The integer lattice points (M, 3) on the surface of the cube [0, n]³, and
+    per point and axis (M, 3) whether it sits on that axis' min or max face."""
     g = np.arange(n + 1)
     i, j, l = np.meshgrid(g, g, g, indexing="ij")
     ijk = np.stack([i.ravel(), j.ravel(), l.ravel()], axis=1)
     extreme = (ijk == 0) | (ijk == n)
     on_surface = extreme.any(axis=1)
-    ijk, extreme = ijk[on_surface], extreme[on_surface]
-    points = (ijk / n - 0.5) * size
-    truth = extreme.sum(axis=1) >= 2
-    return points.astype(np.float64), truth
+    return ijk[on_surface], extreme[on_surface]
 
 
 def cube_corners_mask(points: np.ndarray, size: float = 1.0, tol: float = 1e-9) -> np.ndarray:
@@ -75,12 +81,7 @@ def cube_with_hole(spacing: float = 0.25, size: float = 12.0, radius: float = 3.
     """
     n = int(round(size / spacing))
     h = size / n
-    g = np.arange(n + 1)
-    i, j, l = np.meshgrid(g, g, g, indexing="ij")
-    ijk = np.stack([i.ravel(), j.ravel(), l.ravel()], axis=1)
-    extreme = (ijk == 0) | (ijk == n)
-    on_surface = extreme.any(axis=1)
-    ijk, extreme = ijk[on_surface], extreme[on_surface]
+    ijk, extreme = _cube_lattice(n)
     pts = ijk * h - size / 2
     truth = extreme.sum(axis=1) >= 2
     on_cap = extreme[:, 2]

@@ -1,15 +1,13 @@
-"""The sidebar panel and menus (with issue 3)."""
+"""The sidebar panel and menus over the operators (issue 3 brings them).
 
-_classes = ()
+Nothing is registered yet; the functions exist so that the extension's
+``register()`` has the same shape now as when the panel lands.
+"""
 
 
 def register():
-    import bpy
-    for cls in _classes:
-        bpy.utils.register_class(cls)
+    pass
 
 
 def unregister():
-    import bpy
-    for cls in reversed(_classes):
-        bpy.utils.unregister_class(cls)
+    pass
