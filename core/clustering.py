@@ -19,6 +19,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .gauss_map import line_distances
+
 
 def average_linkage_labels(dist: np.ndarray, sigma: np.ndarray | float,
                            tick: Optional[Callable[[], None]] = None,
@@ -103,8 +105,6 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
     Equal lines are merged into weighted items first, and points are grouped
     by their number of distinct lines, so the distance matrices stay small.
     """
-    from .gauss_map import line_distances  # local import: gauss_map is the caller's module
-
     B, n, _ = lines.shape
     sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))
     # Canonical sign, then a grid of cell DUPLICATE_ANGLE: lines in one cell are
