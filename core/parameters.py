@@ -115,9 +115,10 @@ class Parameters:
             raise ValueError(f"k must be a whole number from 3 to 64, not {self.k}")
         if not (0.0 < self.sigma <= math.pi / 2):
             raise ValueError(f"sigma must be in (0, π/2] radians, not {self.sigma}")
-        if not (0.0 < self.sigma_max <= math.pi / 2) or self.sigma_max < self.sigma:
+        if self.method == "adaptive" and (not (0.0 < self.sigma_max <= math.pi / 2)
+                                          or self.sigma_max < self.sigma):
             raise ValueError(f"sigma_max must be in [sigma, π/2], not {self.sigma_max}")
-        if not (isinstance(self.k_min, int) and 3 <= self.k_min <= self.k):
+        if self.method == "adaptive" and not (isinstance(self.k_min, int) and 3 <= self.k_min <= self.k):
             raise ValueError(f"k_min must be a whole number from 3 to k ({self.k}), not {self.k_min}")
         if not (0.0 < self.candidate_share <= 1.0):
             raise ValueError(f"candidate_share must be in (0, 1], not {self.candidate_share}")

@@ -160,3 +160,7 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(k=2).validated()
     with pytest.raises(ValueError, match="sigma"):
         Parameters(sigma=0).validated()
+    with pytest.raises(ValueError, match="k_min"):
+        Parameters(k=6).validated()
+    # The adaptive bounds do not apply to the global method.
+    assert Parameters(method="global", k=6, sigma=1.3).validated().k == 6
