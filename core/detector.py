@@ -21,7 +21,7 @@ from .feature_test import test_points
 from .analysis import KIND_CORNER, KIND_EDGE
 from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
                              strided_neighbours)
-from .noise import choose_stride, noise_floor
+from .noise import choose_stride, noise_floor, project_to_local_planes
 from .parameters import Parameters
 from .progress import Cancelled, Progress
 
@@ -100,6 +100,14 @@ def detect(points, params: Parameters = Parameters(),
     tree = cKDTree(frame)
     neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
     spacing = local_spacing(frame, neighbours)
+    heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
+                        params.noise_quantile, tick=prog.tick)[params.k]
+    if heavy > np.radians(params.heavy_noise_deg):
+        # Noise this heavy hides every face; one projection onto the local
+        # planes restores enough of them (noisy ABC: MCC 0.003 -> see README).
+        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
+        tree = cKDTree(frame)
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
                               params.noise_quantile, np.radians(params.noise_target_deg),
                               tick=prog.tick)

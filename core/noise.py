@@ -19,6 +19,14 @@ features; a clean CAD part gives 0, and then the paper's values hold
 unchanged. The clustering never uses a σ below
 ``noise_sigma_factor · ν(k)``, and the flatness threshold is never below
 ``noise_flatness_factor · ν(k)``.
+
+Two further steps act only on noisier clouds. Above ``noise_target_deg`` the
+k neighbours are spread over a wider disc (:func:`choose_stride`). Above
+``heavy_noise_deg`` (the noisy ABC benchmark set: ν ≈ 25°, against 0 to 5°
+for the clean CAD parts and 5 to 10° for the SHREC scans) every point is
+first projected once onto the least-squares plane of its nearest neighbours
+(:func:`project_to_local_planes`), which removes most of the noise across
+the surface before the Gauss map is built.
 """
 
 from __future__ import annotations
@@ -91,3 +99,31 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
         if nu <= target:
             return stride, nu
     return best
+
+
+def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
+                            tick=None) -> np.ndarray:
+    """(N, 3) each point moved onto the least-squares plane of its k nearest
+    neighbours (itself included): one step of denoising along the surface
+    normal, which leaves the points' spread along the surface as it was.
+
+    Used only when the noise floor shows noise so heavy that the triangles'
+    normals say nothing of the surface (see Parameters.heavy_noise_deg).
+    Blocks of points, so memory stays bounded.
+    """
+    out = np.empty_like(points)
+    n = len(points)
+    step = 65536
+    for start in range(0, n, step):
+        if tick is not None:
+            tick()
+        stop = min(start + step, n)
+        _, idx = tree.query(points[start:stop], k=k, workers=-1)
+        nb = points[idx]                                                 # (b, k, 3)
+        centre = nb.mean(axis=1)
+        d = nb - centre[:, None, :]
+        _, vec = np.linalg.eigh(np.einsum("bki,bkj->bij", d, d))
+        normal = vec[:, :, 0]
+        p = points[start:stop]
+        out[start:stop] = p - np.einsum("bd,bd->b", p - centre, normal)[:, None] * normal
+    return out

@@ -102,6 +102,12 @@ class Parameters:
     #: s-th of the k·s nearest, with the smallest stride s that brings ν(k)
     #: down to it: a wider disc whose triangles noise tilts less.
     noise_target_deg: float = 10.0
+    #: Where ν(k) at the plain kNN exceeds this (degrees), the points are first
+    #: projected once onto the least-squares planes of their ``denoise_k``
+    #: nearest neighbours. Off below it, so moderate noise and clean clouds
+    #: are untouched.
+    heavy_noise_deg: float = 20.0
+    denoise_k: int = 16
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
     #: not treat degenerate triangles).
@@ -136,6 +142,8 @@ class Parameters:
             raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (0.0 <= self.min_triangle_sine < 1.0):
             raise ValueError(f"min_triangle_sine must be in [0, 1), not {self.min_triangle_sine}")
+        if not (isinstance(self.denoise_k, int) and self.denoise_k >= 4):
+            raise ValueError(f"denoise_k must be a whole number >= 4, not {self.denoise_k}")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         return self

@@ -44,6 +44,13 @@ def test_shrec_mean_mcc_does_not_regress():
     assert mean >= 0.40
 
 
+def test_noisy_abc_mean_mcc_does_not_regress():
+    # Target 0.40 (published best 0.42) is not reached yet; this guards what is.
+    mean, rows = _mean_mcc("abc_noise")
+    print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
+    assert mean >= 0.30
+
+
 def test_the_detector_sees_neither_normals_nor_colours(tmp_path):
     src = shared_path("pcednet", "abc", "GT", "7033.ply")
     data = bytearray(open(src, "rb").read())
