@@ -75,7 +75,7 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         c = np.flatnonzero(cand & (level < top_level))
         if not c.size:
             break
-        share = _candidate_share(cand, nbr, c, ks[level[c]])
+        share = _candidate_neighbours(cand, nbr, c, ks[level[c]]) / ks[level[c]]
         dense = c[share >= params.candidate_share]
         if not dense.size:
             break
@@ -83,9 +83,8 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         # Tests requested this round: each dense candidate, and its candidate
         # neighbours, at the candidate's new level.
         lv = level[dense]
-        mask = np.arange(nbr.shape[1])[None, :] < ks[lv][:, None]
         nb = nbr[dense]
-        nb_ok = mask & cand[nb]
+        nb_ok = _within(nbr, ks[lv]) & cand[nb]
         who = np.concatenate([dense, nb[nb_ok]])
         at = np.concatenate([lv, np.broadcast_to(lv[:, None], nb.shape)[nb_ok]])
         failed = np.zeros(len(cand), dtype=bool)
@@ -101,13 +100,17 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
     # neighborhood indicates that the candidate is ... an outlier."
     c = np.flatnonzero(cand)
     if c.size:
-        k_c = ks[accepted[c]]
-        mask = np.arange(nbr.shape[1])[None, :] < k_c[:, None]
-        support = (cand[nbr[c]] & mask).sum(axis=1)
+        support = _candidate_neighbours(cand, nbr, c, ks[accepted[c]])
         cand[c[support < params.min_candidate_neighbours]] = False
     return cand, accepted
 
 
-def _candidate_share(cand: np.ndarray, nbr: np.ndarray, c: np.ndarray, k_c: np.ndarray) -> np.ndarray:
-    mask = np.arange(nbr.shape[1])[None, :] < k_c[:, None]
-    return (cand[nbr[c]] & mask).sum(axis=1) / k_c
+def _within(nbr: np.ndarray, k_c: np.ndarray) -> np.ndarray:
+    """(M, K) True for the first k_c[m] columns of each row."""
+    return np.arange(nbr.shape[1])[None, :] < k_c[:, None]
+
+
+def _candidate_neighbours(cand: np.ndarray, nbr: np.ndarray, c: np.ndarray,
+                          k_c: np.ndarray) -> np.ndarray:
+    """(M,) how many of each point c's k_c nearest neighbours are candidates."""
+    return (cand[nbr[c]] & _within(nbr, k_c)).sum(axis=1)
