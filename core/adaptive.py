@@ -75,8 +75,14 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         c = np.flatnonzero(cand & (level < top_level))
         if not c.size:
             break
-        share = _candidate_neighbours(cand, nbr, c, ks[level[c]]) / ks[level[c]]
-        dense = c[share >= params.candidate_share]
+        k_c = ks[level[c]]
+        share = _candidate_neighbours(cand, nbr, c, k_c) / k_c
+        # A feature line through a disc of k samples holds about 2·sqrt(k/π)
+        # of them, a share that grows as 1/sqrt(k): the paper's 30 % holds at
+        # its start k and is scaled with it, or refinement would never stop
+        # on a true line once k is small (at k = 8 a line alone is 40 %).
+        threshold = params.candidate_share * np.sqrt(ks[0] / k_c)
+        dense = c[share >= threshold]
         if not dense.size:
             break
         level[dense] += 1

@@ -29,7 +29,10 @@ class Parameters:
 
     # ---- §4.3, the local-adaptive refinement
     #: A candidate whose neighbourhood holds at least this share of candidates
-    #: is refined ("a value of 30 % of neighborhood size worked well").
+    #: is refined ("a value of 30 % of neighborhood size worked well"). It
+    #: holds at the start k and is scaled by sqrt(k_start / k) as k shrinks,
+    #: since a feature line's own share of a neighbourhood grows that way
+    #: (core/adaptive.py).
     candidate_share: float = 0.30
     #: Each refinement step raises σ by this factor ("raise σ by 10 %").
     sigma_growth: float = 1.10
