@@ -9,7 +9,7 @@ name ends in ``_deg``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 METHODS = ("adaptive", "global")
 
@@ -151,9 +151,6 @@ class Parameters:
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         return self
 
-    def with_(self, **changes) -> "Parameters":
-        return replace(self, **changes)
-
     def levels(self) -> list[tuple[int, float]]:
         """The (k, σ) schedule of the refinement (§4.3): level 0 is (k, σ), each
         further level lowers k by ``k_step`` and raises σ by ``sigma_growth``,
@@ -170,6 +167,3 @@ class Parameters:
             out.append((k, s))
         return out
 
-
-def field_names() -> list[str]:
-    return [f.name for f in fields(Parameters)]
