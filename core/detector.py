@@ -103,8 +103,8 @@ def detect(points, params: Parameters = Parameters(),
     heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)[params.k]
     if heavy > np.radians(params.heavy_noise_deg):
-        # Noise this heavy hides every face; one projection onto the local
-        # planes restores enough of them (noisy ABC: MCC 0.003 -> see README).
+        # Noise this heavy hides every face from the triangles' normals; one
+        # projection onto the local planes restores enough of them.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
         tree = cKDTree(frame)
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
