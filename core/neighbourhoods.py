@@ -99,3 +99,16 @@ def local_spacing(points: np.ndarray, neighbours: np.ndarray, ring: int = 12,
     around = min(around, neighbours.shape[1])
     values = np.concatenate([per_point[:, None], per_point[neighbours[:, :around]]], axis=1)
     return np.median(values, axis=1)
+
+
+def typical_spacing(points: np.ndarray, ring: int = 12, sample: int = 20000) -> float:
+    """The cloud's median sample spacing (as in :func:`local_spacing`), in
+    the unit of ``points``, from at most ``sample`` evenly strided points.
+    0.0 for fewer than ``ring + 1`` points. Used to size display and lines.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) <= ring:
+        return 0.0
+    probe = p[:: max(1, len(p) // sample)]
+    d, _ = cKDTree(p).query(probe, k=ring + 1, workers=-1)
+    return float(np.median(d[:, ring]) * np.sqrt(np.pi / ring))

@@ -113,6 +113,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     """
     out = np.empty_like(points)
     n = len(points)
+    k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
     step = 65536
     for start in range(0, n, step):
         if tick is not None:

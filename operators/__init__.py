@@ -1,15 +1,34 @@
-"""Blender operators over core/ (the Detect Sharp Features operator comes with issue 3)."""
+"""The Blender operators over core/: detect, clear, display toggle."""
 
-_classes = ()
+import bpy
+
+from . import detect, results, settings
+
+_classes = (*settings.classes, *detect.classes, *results.classes)
+
+
+@bpy.app.handlers.persistent
+def _cancel_runs(*_args):
+    """A file load or the add-on's unregister ends every worker first, so
+    none writes to data that is gone."""
+    registry = detect.Session.jobs
+    if registry is not None:
+        registry.cancel_all()
 
 
 def register():
-    import bpy
     for cls in _classes:
         bpy.utils.register_class(cls)
+    settings.register()
+    detect.Session.jobs = detect.JobRegistry()
+    bpy.app.handlers.load_pre.append(_cancel_runs)
 
 
 def unregister():
-    import bpy
+    _cancel_runs()
+    detect.Session.jobs = None
+    if _cancel_runs in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_cancel_runs)
+    settings.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)

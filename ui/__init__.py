@@ -1,13 +1,19 @@
-"""The sidebar panel and menus over the operators (issue 3 brings them).
+"""The sidebar panel and the menu entries over the operators."""
 
-Nothing is registered yet; the functions exist so that the extension's
-``register()`` has the same shape now as when the panel lands.
-"""
+import bpy
+
+from . import panel
 
 
 def register():
-    pass
+    for cls in panel.classes:
+        bpy.utils.register_class(cls)
+    for menu, draw in panel.MENUS:
+        getattr(bpy.types, menu).append(draw)
 
 
 def unregister():
-    pass
+    for menu, draw in reversed(panel.MENUS):
+        getattr(bpy.types, menu).remove(draw)
+    for cls in reversed(panel.classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,72 @@
+"""Small scenes for the Blender tests, built through bpy."""
+
+import numpy as np
+
+
+def link_object(bpy, name: str, data, active: bool = True):
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    if active:
+        bpy.context.view_layer.objects.active = obj
+        obj.select_set(True)
+    return obj
+
+
+def cloud_object(bpy, name: str, points: np.ndarray):
+    """A vertex-only mesh object: a point cloud as most importers make it."""
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(points))
+    mesh.vertices.foreach_set("co", np.asarray(points, dtype=np.float32).ravel())
+    mesh.update()
+    return link_object(bpy, name, mesh)
+
+
+def subdivided_cube(bpy, cuts: int = 11):
+    """The default cube (side 2), each face a (cuts+1)² quad grid; active."""
+    import bmesh
+    mesh = bpy.data.meshes.new("Grid Cube")
+    bm = bmesh.new()
+    bmesh.ops.create_cube(bm, size=2.0)
+    bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=cuts, use_grid_fill=True)
+    bm.to_mesh(mesh)
+    bm.free()
+    return link_object(bpy, "Grid Cube", mesh)
+
+
+def attribute(data, name: str, dtype):
+    attr = data.attributes[name]
+    out = np.zeros(len(attr.data), dtype=dtype)
+    attr.data.foreach_get("value", out)
+    return out
+
+
+def group_weights(obj, name: str) -> dict:
+    group = obj.vertex_groups[name]
+    weights = {}
+    for v in obj.data.vertices:
+        for g in v.groups:
+            if g.group == group.index:
+                weights[v.index] = g.weight
+    return weights
+
+
+_VALUE_TYPES = {"BOOLEAN": bool, "INT8": np.int32, "INT": np.int32, "FLOAT": np.float32}
+
+
+def snapshot(obj) -> dict:
+    """Everything a run may write, for before/after comparisons."""
+    data = obj.data
+    state = {"attributes": {}, "groups": [g.name for g in obj.vertex_groups],
+             "modifiers": [m.name for m in obj.modifiers],
+             "props": sorted(data.keys())}
+    for attr in data.attributes:
+        if attr.data_type in {"FLOAT_VECTOR"}:
+            values = np.zeros(3 * len(attr.data), dtype=np.float32)
+            attr.data.foreach_get("vector", values)
+        elif attr.data_type in _VALUE_TYPES:
+            values = np.zeros(len(attr.data), dtype=_VALUE_TYPES[attr.data_type])
+            attr.data.foreach_get("value", values)
+        else:
+            continue
+        state["attributes"][(attr.name, attr.domain, attr.data_type)] = values.tobytes()
+    return state

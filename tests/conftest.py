@@ -1,0 +1,69 @@
+"""Blender test set-up: the extension as a user gets it.
+
+BLENDER_USER_RESOURCES must point at a temporary folder before bpy is first
+imported, so that installing the zip never touches the machine's own
+Blender configuration. The ``addon`` fixture builds the zip with Blender's
+own extension CLI (inside the bpy wheel), installs it with
+``extensions.package_install_files`` and enables it; every Blender test then
+runs the installed copy, not this source tree.
+"""
+
+import atexit
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import pytest
+
+from testdata import REPO
+
+_RESOURCES = tempfile.mkdtemp(prefix="sharp-features-blender-")
+os.environ["BLENDER_USER_RESOURCES"] = _RESOURCES
+atexit.register(shutil.rmtree, _RESOURCES, True)
+
+ADDON_MODULE = "bl_ext.user_default.sharp_features"
+
+
+def extension_cli(bpy) -> str:
+    cli = os.path.join(bpy.utils.resource_path("LOCAL"), "scripts", "addons_core", "bl_pkg",
+                       "cli", "blender_ext.py")
+    if not os.path.exists(cli):
+        pytest.skip(f"{cli} not found in this bpy")
+    return cli
+
+
+@pytest.fixture(scope="session")
+def extension_zip(tmp_path_factory):
+    bpy = pytest.importorskip("bpy")
+    out = tmp_path_factory.mktemp("zip")
+    proc = subprocess.run([sys.executable, extension_cli(bpy), "build", "--source-dir", REPO,
+                           "--output-dir", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (path,) = out.glob("sharp_features-*.zip")
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def addon(extension_zip):
+    """The installed and enabled add-on's package (its Python modules)."""
+    import bpy
+    result = bpy.ops.extensions.package_install_files(filepath=extension_zip,
+                                                      repo="user_default",
+                                                      enable_on_install=True)
+    assert result == {"FINISHED"}
+    assert ADDON_MODULE in bpy.context.preferences.addons
+    bpy.ops.wm.save_userpref()
+    package = sys.modules[ADDON_MODULE]
+    assert package.__file__.startswith(_RESOURCES), "the installed copy, not the source tree"
+    return package
+
+
+@pytest.fixture
+def blank(addon):
+    """An empty scene with the add-on enabled; yields bpy."""
+    import bpy
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert ADDON_MODULE in bpy.context.preferences.addons
+    yield bpy

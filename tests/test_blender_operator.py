@@ -1,0 +1,324 @@
+"""The Detect Sharp Features operator, headless, on the installed extension."""
+
+import numpy as np
+import pytest
+
+from core import detect, shapes
+from core.parameters import Parameters
+
+from blender_scenes import (attribute, cloud_object, group_weights, link_object, snapshot,
+                            subdivided_cube)
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+@pytest.fixture(scope="module")
+def cube_cloud():
+    points, truth = shapes.cube(24)
+    return points, truth
+
+
+def _results(obj):
+    data = obj.data
+    return (attribute(data, "sharp_feature", bool), attribute(data, "sharp_kind", np.int32),
+            attribute(data, "sharp_angle", np.float32))
+
+
+def test_vertex_cloud_gets_group_and_attributes_with_kinds_and_angles(blank, cube_cloud):
+    bpy = blank
+    points, truth = cube_cloud
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    attrs = {a.name: (a.data_type, a.domain) for a in obj.data.attributes}
+    assert attrs["sharp_feature"] == ("BOOLEAN", "POINT")
+    assert attrs["sharp_kind"] == ("INT8", "POINT")
+    assert attrs["sharp_angle"] == ("FLOAT", "POINT")
+    feature, kind, angle = _results(obj)
+    assert (feature == truth).all()
+    corners = shapes.cube_corners_mask(points)
+    assert (kind[corners] == 2).all() and (kind[truth & ~corners] == 1).all() and (kind[~truth] == 0).all()
+    assert np.abs(angle[truth & ~corners] - 90).max() < 10
+    assert (angle[~truth] == 180).all()
+    weights = group_weights(obj, "SharpFeatures")
+    assert sorted(weights) == np.flatnonzero(truth).tolist()
+    assert set(weights.values()) == {1.0}
+    summary = obj.data["sharp_features_summary"]
+    assert summary["features"] == truth.sum() and summary["corners"] == 8
+    assert summary["points"] == len(points) and summary["seconds"] > 0
+
+
+def test_non_uniform_object_scale_is_honoured(blank):
+    """The detector sees world positions: a cloud whose *world* shape is the
+    grid cube, under a rotated, non-uniformly scaled object, gives exactly
+    the cube's features (its local coordinates, squashed 3 : 1, would not)."""
+    bpy = blank
+    points, truth = shapes.cube(16)
+    obj = cloud_object(bpy, "Stretched", points)
+    obj.scale = (1.0, 3.0, 0.5)
+    obj.rotation_euler = (0.3, 0.2, 0.1)
+    obj.location = (5, -2, 1)
+    bpy.context.view_layer.update()
+    m = np.array(obj.matrix_world)
+    local = (points - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+    obj.data.vertices.foreach_set("co", local.astype(np.float32).ravel())
+    obj.data.update()
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    feature, kind, _ = _results(obj)
+    assert (feature == truth).all()
+    assert (kind[shapes.cube_corners_mask(points)] == 2).all()
+    squashed = detect(local).is_feature
+    assert (squashed != truth).sum() > 50
+
+
+def test_rerun_replaces_everything(blank, cube_cloud):
+    bpy = blank
+    points, _ = cube_cloud
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    first = attribute(obj.data, "sharp_feature", bool).sum()
+    assert bpy.ops.object.detect_sharp_features(method="GLOBAL", k=12, sigma=0.3) == {"FINISHED"}
+    names = [a.name for a in obj.data.attributes]
+    for name in ("sharp_feature", "sharp_kind", "sharp_angle"):
+        assert names.count(name) == 1
+    assert not any(n.startswith("sharp_") and "." in n for n in names)
+    assert [g.name for g in obj.vertex_groups] == ["SharpFeatures"]
+    summary = obj.data["sharp_features_summary"]
+    assert summary["method"] == "global" and summary["k"] == 12
+    feature = attribute(obj.data, "sharp_feature", bool)
+    assert sorted(group_weights(obj, "SharpFeatures")) == np.flatnonzero(feature).tolist()
+    assert first > 0
+
+
+def _cube_edge_marks_expected(mesh):
+    co = np.array([v.co for v in mesh.vertices])
+    ev = np.array([e.vertices[:] for e in mesh.edges])
+    mid = co[ev].mean(axis=1)
+    on_cube_edge = (np.isclose(np.abs(mid), 1.0, atol=1e-5).sum(axis=1) >= 2)
+    return on_cube_edge
+
+
+@pytest.mark.parametrize("mode", ["SHARP", "CREASE", "SEAM", "FREESTYLE"])
+def test_mark_edges_marks_the_twelve_cube_edges(blank, mode):
+    bpy = blank
+    obj = subdivided_cube(bpy, cuts=11)
+    mesh = obj.data
+    expected = _cube_edge_marks_expected(mesh)
+    assert expected.sum() == 12 * 12
+    assert bpy.ops.object.detect_sharp_features(mark_edges=mode) == {"FINISHED"}
+    if mode == "SHARP":
+        marks = attribute(mesh, "sharp_edge", bool)
+    elif mode == "CREASE":
+        marks = attribute(mesh, "crease_edge", np.float32) == 1.0
+    elif mode == "SEAM":
+        marks = np.array([e.use_seam for e in mesh.edges])
+    else:
+        if "use_freestyle_mark" in bpy.types.MeshEdge.bl_rna.properties:
+            marks = np.array([e.use_freestyle_mark for e in mesh.edges])
+        else:
+            marks = attribute(mesh, "freestyle_edge", bool)
+    assert (marks == expected).all(), (marks.sum(), expected.sum())
+    assert mesh["sharp_features_summary"]["marked_edges"] == 144
+
+
+def test_mark_edges_keeps_the_users_own_marks(blank):
+    bpy = blank
+    obj = subdivided_cube(bpy, cuts=11)
+    mesh = obj.data
+    attr = mesh.attributes.new("sharp_edge", "BOOLEAN", "EDGE")
+    own = np.zeros(len(mesh.edges), dtype=bool)
+    own[:3] = True
+    attr.data.foreach_set("value", own)
+    assert bpy.ops.object.detect_sharp_features(mark_edges="SHARP") == {"FINISHED"}
+    marks = attribute(mesh, "sharp_edge", bool)
+    assert marks[:3].all() and (marks | _cube_edge_marks_expected(mesh)).sum() == marks.sum()
+
+
+def test_select_selects_exactly_the_features(blank, cube_cloud):
+    bpy = blank
+    points, truth = cube_cloud
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    assert bpy.ops.object.detect_sharp_features(select=True) == {"FINISHED"}
+    selected = np.array([v.select for v in obj.data.vertices])
+    assert (selected == truth).all()
+
+
+def test_edit_mode_edits_are_flushed_and_edit_mode_kept(blank, cube_cloud):
+    """Unsaved Edit Mode edits are what the user sees, so they are detected;
+    the results survive leaving Edit Mode, and so do the edits."""
+    import bmesh
+    bpy = blank
+    points, _ = cube_cloud
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(obj.data)
+    bmesh.ops.delete(bm, geom=[v for v in bm.verts if v.co.x > 0.2], context="VERTS")
+    bmesh.update_edit_mesh(obj.data)
+    kept = points[points[:, 0] <= 0.2]
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert obj.mode == "EDIT"
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert len(obj.data.vertices) == len(kept)
+    feature, _, _ = _results(obj)
+    world = np.array([v.co for v in obj.data.vertices], dtype=np.float64)
+    assert (feature == detect(world).is_feature).all()
+    assert obj.data["sharp_features_summary"]["points"] == len(kept)
+
+
+def test_point_cloud_object_gets_attributes(blank, cube_cloud):
+    bpy = blank
+    if not hasattr(bpy.types, "PointCloud"):
+        pytest.skip("this Blender has no PointCloud object type")
+    points, truth = cube_cloud
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    if bpy.ops.object.convert.poll() and "POINTCLOUD" in {
+            i.identifier for i in bpy.ops.object.convert.get_rna_type().properties["target"].enum_items}:
+        bpy.ops.object.convert(target="POINTCLOUD")
+    else:
+        pytest.skip("this Blender can't convert a mesh to a point cloud")
+    obj = bpy.context.active_object
+    assert obj.type == "POINTCLOUD" and len(obj.data.points) == len(points)
+    order = np.zeros(3 * len(points), dtype=np.float32)
+    obj.data.attributes["position"].data.foreach_get("vector", order)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    feature = attribute(obj.data, "sharp_feature", bool)
+    expected = detect(order.reshape(-1, 3).astype(np.float64)).is_feature
+    assert (feature == expected).all() and feature.sum() == truth.sum()
+    assert "sharp_kind" in obj.data.attributes and "sharp_angle" in obj.data.attributes
+
+
+def test_ply_imported_with_blenders_importer_works(blank, tmp_path):
+    bpy = blank
+    from core.pointio import write_points
+    points, truth = shapes.cube(20)
+    path = str(tmp_path / "cube.ply")
+    write_points(path, points)
+    assert bpy.ops.wm.ply_import(filepath=path) == {"FINISHED"}
+    obj = bpy.context.active_object
+    assert obj.type == "MESH" and len(obj.data.vertices) == len(points)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    world = np.array([obj.matrix_world @ v.co for v in obj.data.vertices])
+    feature = attribute(obj.data, "sharp_feature", bool)
+    assert (feature == detect(world).is_feature).all()
+    assert feature.sum() == truth.sum()
+
+
+# ---- bad states: a clear report and CANCELLED, and nothing written
+
+def _refused(bpy, match, **kwargs):
+    with pytest.raises(RuntimeError, match=match):
+        bpy.ops.object.detect_sharp_features(**kwargs)
+
+
+def test_no_active_object_is_refused(blank):
+    _refused(blank, "No active object")
+
+
+def test_non_mesh_object_is_refused(blank):
+    bpy = blank
+    cam = bpy.data.cameras.new("Cam")
+    link_object(bpy, "Cam", cam)
+    _refused(bpy, "is a camera")
+
+
+def test_empty_mesh_is_refused(blank):
+    bpy = blank
+    obj = link_object(bpy, "Empty Mesh", bpy.data.meshes.new("Empty Mesh"))
+    _refused(bpy, "has no vertices")
+    assert "sharp_feature" not in obj.data.attributes
+
+
+def test_too_few_vertices_are_refused(blank):
+    bpy = blank
+    obj = cloud_object(bpy, "Few", np.random.default_rng(0).random((15, 3)))
+    _refused(bpy, "needs at least 21")
+    before = snapshot(obj)
+    _refused(bpy, "needs at least 16", k=15)
+    assert snapshot(obj) == before
+
+
+def test_non_finite_coordinates_are_refused(blank, cube_cloud):
+    bpy = blank
+    points, _ = cube_cloud
+    bad = points.copy()
+    bad[5] = np.nan
+    bad[9, 1] = np.inf
+    obj = cloud_object(bpy, "Bad", bad)
+    before = snapshot(obj)
+    _refused(bpy, "2 vertices with non-finite")
+    assert snapshot(obj) == before
+
+
+def test_bad_parameters_are_refused(blank, cube_cloud):
+    bpy = blank
+    obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
+    before = snapshot(obj)
+    _refused(bpy, "k_min", k=10, k_min=12)
+    assert snapshot(obj) == before
+
+
+def test_linked_data_is_refused(blank, tmp_path, cube_cloud):
+    bpy = blank
+    cloud_object(bpy, "Linked Cloud", cube_cloud[0][:200])
+    lib = str(tmp_path / "library.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=lib)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    with bpy.data.libraries.load(lib, link=True) as (src, dst):
+        dst.objects = ["Linked Cloud"]
+    obj = dst.objects[0]
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    _refused(bpy, "linked data")
+
+
+def test_second_run_while_one_runs_is_refused(blank, addon, cube_cloud):
+    bpy = blank
+    obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
+    detect_module = addon.operators.detect
+    blocker = detect_module.DetectionJob(None, None, lambda *a, **k: None, Exception)
+    detect_module.jobs().add("Other", blocker)
+    try:
+        before = snapshot(obj)
+        _refused(bpy, "already running on 'Other'")
+        assert snapshot(obj) == before
+    finally:
+        detect_module.jobs().remove("Other")
+
+
+def test_modifiers_are_ignored_and_the_original_mesh_used(blank):
+    bpy = blank
+    obj = subdivided_cube(bpy, cuts=7)
+    n = len(obj.data.vertices)
+    obj.modifiers.new("Subdivision", "SUBSURF")
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert len(attribute(obj.data, "sharp_feature", bool)) == n
+    assert obj.data["sharp_features_summary"]["points"] == n
+
+
+def test_scene_settings_are_saved_with_the_file(blank, tmp_path):
+    bpy = blank
+    settings = bpy.context.scene.sharp_features
+    assert settings.k == Parameters().k and settings.method == "ADAPTIVE"
+    settings.k, settings.method, settings.mark_edges = 14, "GLOBAL", "CREASE"
+    path = str(tmp_path / "settings.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    settings = bpy.context.scene.sharp_features
+    assert (settings.k, settings.method, settings.mark_edges) == (14, "GLOBAL", "CREASE")
+
+
+def test_operator_defaults_are_the_core_defaults(blank):
+    bpy = blank
+    props = bpy.ops.object.detect_sharp_features.get_rna_type().properties
+    d = Parameters()
+    assert props["method"].default == "ADAPTIVE"
+    assert props["k"].default == d.k and props["k_min"].default == d.k_min
+    assert props["sigma"].default == pytest.approx(d.sigma)
+    assert props["sigma_max"].default == pytest.approx(d.sigma_max)
+    assert props["max_iterations"].default == d.max_iterations
+    assert props["candidate_share"].default == pytest.approx(d.candidate_share)
+    assert props["max_clusters"].default == d.max_clusters
+    assert props["flatness_deg"].default == pytest.approx(d.flatness_deg)
+    assert {i.identifier for i in props["mark_edges"].enum_items} == {
+        "NONE", "SHARP", "CREASE", "SEAM", "FREESTYLE"}
+    assert props["select"].default is False

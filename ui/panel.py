@@ -1,0 +1,120 @@
+"""The "Sharp Features" sidebar tab of the 3D Viewport (Object and Edit Mode)."""
+
+from __future__ import annotations
+
+import bpy
+
+from ..operators import display, object_data
+from ..operators.detect import jobs
+from ..operators.runtime import core_problem
+from ..operators.settings import PARAMETER_NAMES
+
+
+def _wrapped(layout, text: str, icon: str = "NONE", width: int = 42) -> None:
+    words, line, first = text.split(), "", True
+    col = layout.column(align=True)
+    for word in words:
+        if line and len(line) + 1 + len(word) > width:
+            col.label(text=line, icon=icon if first else "BLANK1")
+            line, first = word, False
+        else:
+            line = f"{line} {word}".strip()
+    if line:
+        col.label(text=line, icon=icon if first else "BLANK1")
+
+
+class VIEW3D_PT_sharp_features(bpy.types.Panel):
+    bl_label = "Sharp Features"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Sharp Features"
+
+    @classmethod
+    def poll(cls, context):
+        return context.mode in {"OBJECT", "EDIT_MESH"}
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.sharp_features
+        problem = core_problem()
+        if problem:
+            box = layout.box()
+            _wrapped(box, problem, icon="ERROR")
+            return
+        obj = context.active_object
+        if obj is None or obj.type not in object_data.supported_types():
+            layout.label(text="Select a mesh or point cloud", icon="INFO")
+        else:
+            row = layout.row()
+            row.label(text=f"{obj.name}: {object_data.point_count(obj):,} points",
+                      icon="OUTLINER_OB_MESH" if obj.type == "MESH" else "OUTLINER_OB_POINTCLOUD")
+            others = [m for m in obj.modifiers if m.name != display.MODIFIER]
+            if others:
+                _wrapped(layout, "Modifiers are ignored: the original mesh is used", icon="INFO")
+
+        col = layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(settings, "method")
+        col.prop(settings, "k")
+        col.prop(settings, "sigma")
+        if settings.method == "ADAPTIVE":
+            col.prop(settings, "show_advanced", toggle=False)
+            if settings.show_advanced:
+                sub = col.column(align=True)
+                sub.prop(settings, "sigma_max")
+                sub.prop(settings, "k_min")
+                sub.prop(settings, "max_iterations")
+                sub.prop(settings, "candidate_share")
+        col.prop(settings, "max_clusters")
+        col.prop(settings, "flatness_deg")
+        col.separator()
+        col.prop(settings, "mark_edges")
+        col.prop(settings, "select")
+        if settings.mark_edges == "SHARP":
+            _wrapped(layout, "Line Art draws them with 'Crease on Sharp'", icon="INFO")
+        elif settings.mark_edges == "FREESTYLE":
+            _wrapped(layout, "Line Art and Freestyle draw them with 'Edge Marks'", icon="INFO")
+
+        running = jobs().running()
+        if running is not None:
+            name, job = running
+            layout.progress(factor=job.fraction, type="BAR",
+                            text=f"{name}: {100 * job.fraction:.0f} %, {job.elapsed:.1f} s")
+            layout.label(text="Esc to cancel", icon="CANCEL")
+        else:
+            op = layout.operator("object.detect_sharp_features", icon="SHARPCURVE")
+            for name in PARAMETER_NAMES + ("mark_edges", "select"):
+                setattr(op, name, getattr(settings, name))
+
+        summary = object_data.summary_of(obj)
+        if summary:
+            box = layout.box()
+            box.label(text="Last run", icon="INFO")
+            grid = box.grid_flow(columns=2, align=True)
+            for label, key in (("Points", "points"), ("Features", "features"),
+                               ("Edges", "edges"), ("Corners", "corners")):
+                grid.label(text=label)
+                grid.label(text=f"{summary.get(key, 0):,}")
+            grid.label(text="Seconds")
+            grid.label(text=f"{summary.get('seconds', 0.0):.2f}")
+            row = layout.row(align=True)
+            shown = display.has_display(obj)
+            row.operator("object.sharp_features_display", text="Display",
+                         icon="HIDE_OFF" if shown else "HIDE_ON", depress=shown)
+            row.operator("object.clear_sharp_features", text="Clear", icon="X")
+
+
+def draw_object_menu(self, context):
+    self.layout.separator()
+    self.layout.operator("object.detect_sharp_features", icon="SHARPCURVE")
+
+
+def draw_select_menu(self, context):
+    self.layout.separator()
+    op = self.layout.operator("object.detect_sharp_features", text="Select Sharp Features")
+    op.select = True
+
+
+classes = (VIEW3D_PT_sharp_features,)
+MENUS = (("VIEW3D_MT_object", draw_object_menu), ("VIEW3D_MT_select_edit_mesh", draw_select_menu))
