@@ -21,9 +21,7 @@ $(STAMP): requirements-dev.txt
 	@touch $@
 
 demo: $(STAMP)
-	@mkdir -p build
-	$(PY) -m core example cube-with-hole --out build/cube_with_hole.ply
-	$(PY) -m core detect build/cube_with_hole.ply --out build/cube_with_hole_sharp.ply
+	$(PY) tools/demo.py
 
 test: $(STAMP)
 	$(PY) -m pytest

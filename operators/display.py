@@ -23,8 +23,8 @@ MATERIALS = (
     ("SharpFeatures Corner", 2, (0.05, 0.28, 1.0, 1.0)),
 )
 #: Point radius in units of the cloud's sample spacing; features drawn larger.
-RADIUS_IN_SPACINGS = 0.3
-FEATURE_SCALE = 1.6
+RADIUS_IN_SPACINGS = 0.25
+FEATURE_SCALE = 2.0
 
 
 def _material(name: str, colour) -> bpy.types.Material:
@@ -97,19 +97,25 @@ def _build_group() -> bpy.types.NodeTree:
     links.new(feature.outputs["Attribute"], feature_radius.inputs["Selection"])
     links.new(bigger.outputs[0], feature_radius.inputs["Radius"])
 
+    # Set Material ignores its selection on point clouds, and joining point
+    # clouds keeps one material, so the points are split by kind, each part
+    # painted whole and kept apart as an instance of its own.
     kind = node("GeometryNodeInputNamedAttribute", 200, -250, data_type="INT")
     kind.inputs["Name"].default_value = ATTR_KIND
-    last = feature_radius.outputs["Points"]
+    painted = node("GeometryNodeGeometryToInstance", 900, 150)
     for i, (name, value, colour) in enumerate(MATERIALS):
-        is_kind = node("FunctionNodeCompare", 400 + 200 * i, -250, data_type="INT",
+        is_kind = node("FunctionNodeCompare", 400, -250 - 200 * i, data_type="INT",
                        operation="EQUAL")
         links.new(kind.outputs["Attribute"], _input(is_kind, "A_INT"))
         _input(is_kind, "B_INT").default_value = value
-        paint = node("GeometryNodeSetMaterial", 400 + 200 * i, 150)
+        part = node("GeometryNodeSeparateGeometry", 600, 150 - 200 * i, domain="POINT")
+        links.new(feature_radius.outputs["Points"], part.inputs["Geometry"])
+        links.new(is_kind.outputs["Result"], part.inputs["Selection"])
+        paint = node("GeometryNodeSetMaterial", 750, 150 - 200 * i)
         paint.inputs["Material"].default_value = _material(name, colour)
-        links.new(last, paint.inputs["Geometry"])
-        links.new(is_kind.outputs["Result"], paint.inputs["Selection"])
-        last = paint.outputs["Geometry"]
+        links.new(part.outputs["Selection"], paint.inputs["Geometry"])
+        links.new(paint.outputs["Geometry"], painted.inputs["Geometry"])
+    last = painted.outputs["Instances"]
 
     out = node("GeometryNodeJoinGeometry", 1000, 0)
     links.new(last, out.inputs["Geometry"])

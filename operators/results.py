@@ -18,18 +18,26 @@ def _active(context, report):
     return obj
 
 
-class OBJECT_OT_clear_sharp_features(bpy.types.Operator):
-    """Remove the Sharp Features results (vertex group, attributes, display)
-    from the active object. Edge marks stay: they are ordinary mesh edits now"""
+class _OnActiveResults:
+    """Operator mixin: act(context, obj) on the active, editable object."""
 
-    bl_idname = "object.clear_sharp_features"
-    bl_label = "Clear Sharp Features"
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
         obj = _active(context, self.report)
         if obj is None:
             return {"CANCELLED"}
+        return self.act(context, obj)
+
+
+class OBJECT_OT_clear_sharp_features(_OnActiveResults, bpy.types.Operator):
+    """Remove the Sharp Features results (vertex group, attributes, display)
+    from the active object. Edge marks stay: they are ordinary mesh edits now"""
+
+    bl_idname = "object.clear_sharp_features"
+    bl_label = "Clear Sharp Features"
+
+    def act(self, context, obj):
         with object_data.ObjectMode(context, obj):
             removed = display.remove_display(obj)
             removed = object_data.clear_results(obj) or removed
@@ -39,24 +47,20 @@ class OBJECT_OT_clear_sharp_features(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class OBJECT_OT_sharp_features_display(bpy.types.Operator):
+class OBJECT_OT_sharp_features_display(_OnActiveResults, bpy.types.Operator):
     """Show or hide the detected features in the viewport (a Geometry Nodes
     modifier: edges orange, corners blue)"""
 
     bl_idname = "object.sharp_features_display"
     bl_label = "Toggle Sharp Features Display"
-    bl_options = {"REGISTER", "UNDO"}
 
-    def execute(self, context):
-        obj = _active(context, self.report)
-        if obj is None:
-            return {"CANCELLED"}
+    def act(self, context, obj):
         if display.has_display(obj):
             display.remove_display(obj)
+        elif object_data.summary_of(obj) is None:
+            self.report({"ERROR"}, f"'{obj.name}' has no results yet: run Detect first")
+            return {"CANCELLED"}
         else:
-            if object_data.summary_of(obj) is None:
-                self.report({"ERROR"}, f"'{obj.name}' has no results yet: run Detect first")
-                return {"CANCELLED"}
             display.add_display(obj)
         return {"FINISHED"}
 

@@ -2,6 +2,9 @@
 
 import numpy as np
 
+#: The installed extension's module: the user_default repository, id sharp_features.
+ADDON_MODULE = "bl_ext.user_default.sharp_features"
+
 
 def link_object(bpy, name: str, data, active: bool = True):
     obj = bpy.data.objects.new(name, data)

@@ -19,11 +19,13 @@ import pytest
 
 from testdata import REPO
 
-_RESOURCES = tempfile.mkdtemp(prefix="sharp-features-blender-")
-os.environ["BLENDER_USER_RESOURCES"] = _RESOURCES
-atexit.register(shutil.rmtree, _RESOURCES, True)
+from blender_scenes import ADDON_MODULE
 
-ADDON_MODULE = "bl_ext.user_default.sharp_features"
+if "SHARP_FEATURES_TEST_RESOURCES" not in os.environ:
+    os.environ["SHARP_FEATURES_TEST_RESOURCES"] = tempfile.mkdtemp(prefix="sharp-features-blender-")
+    atexit.register(shutil.rmtree, os.environ["SHARP_FEATURES_TEST_RESOURCES"], True)
+_RESOURCES = os.environ["SHARP_FEATURES_TEST_RESOURCES"]
+os.environ["BLENDER_USER_RESOURCES"] = _RESOURCES
 
 
 def extension_cli(bpy) -> str:
@@ -46,8 +48,8 @@ def extension_zip(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def addon(extension_zip):
-    """The installed and enabled add-on's package (its Python modules)."""
+def installed(extension_zip):
+    """Installs and enables the zip once per session."""
     import bpy
     result = bpy.ops.extensions.package_install_files(filepath=extension_zip,
                                                       repo="user_default",
@@ -55,7 +57,13 @@ def addon(extension_zip):
     assert result == {"FINISHED"}
     assert ADDON_MODULE in bpy.context.preferences.addons
     bpy.ops.wm.save_userpref()
-    package = sys.modules[ADDON_MODULE]
+    return ADDON_MODULE
+
+
+@pytest.fixture
+def addon(installed):
+    """The enabled add-on's package (its Python modules), as loaded now."""
+    package = sys.modules[installed]
     assert package.__file__.startswith(_RESOURCES), "the installed copy, not the source tree"
     return package
 

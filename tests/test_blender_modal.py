@@ -1,0 +1,281 @@
+"""The interactive path (worker thread, modal timer, Esc), undo, the display
+modifier, Clear, and headless runs from a separate bpy process."""
+
+import os
+import subprocess
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from core import shapes
+from core.parameters import Parameters
+
+from blender_scenes import ADDON_MODULE, attribute, cloud_object, snapshot, subdivided_cube
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _props(**overrides):
+    d = Parameters()
+    values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
+                  k_min=d.k_min, max_iterations=d.max_iterations,
+                  candidate_share=d.candidate_share, max_clusters=d.max_clusters,
+                  flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
+    values.update(overrides)
+    return SimpleNamespace(**values)
+
+
+def _event(kind, value="NOTHING"):
+    return SimpleNamespace(type=kind, value=value)
+
+
+class Reports:
+    def __init__(self):
+        self.items = []
+
+    def __call__(self, kinds, text):
+        self.items.append((set(kinds), text))
+
+    def text(self):
+        return " | ".join(t for _, t in self.items)
+
+
+def _start(addon, bpy, **overrides):
+    detect = addon.operators.detect
+    prepared, reason = detect.prepare(bpy.context, _props(**overrides))
+    assert reason is None
+    reports = Reports()
+    run = detect.ModalRun(prepared, reports)
+    run.start(bpy.context)
+    return run, reports
+
+
+def _drive(bpy, run, timeout=120.0):
+    """Feed timer events as Blender would, until the run ends."""
+    fractions = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = run.handle(bpy.context, _event("TIMER"))
+        fractions.append(run.job.fraction)
+        if status != {"PASS_THROUGH"}:
+            return status, fractions
+        assert run.handle(bpy.context, _event("MOUSEMOVE")) == {"PASS_THROUGH"}
+        time.sleep(0.05)
+    raise AssertionError("the run did not end")
+
+
+def test_modal_run_polls_progress_and_writes_on_finish(blank, addon):
+    bpy = blank
+    points, truth = shapes.cube(30)
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    run, reports = _start(addon, bpy)
+    assert addon.operators.detect.jobs().running()[0] == "Cube Cloud"
+    assert "sharp_feature" not in obj.data.attributes  # nothing before the end
+    assert "Esc to cancel" in run.job.status_text() and "%" in run.job.status_text()
+    status, fractions = _drive(bpy, run)
+    assert status == {"FINISHED"}, reports.text()
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert len(set(fractions)) > 2, "progress moves during the run"
+    assert (attribute(obj.data, "sharp_feature", bool) == truth).all()
+    assert addon.operators.detect.jobs().running() is None
+    assert run.timer is None
+    assert "Sharp Features on 'Cube Cloud'" in reports.text()
+
+
+def test_escape_stops_the_worker_fast_and_leaves_the_object_unchanged(blank, addon):
+    bpy = blank
+    points, _ = shapes.cube(70)  # about 29k points: several seconds of work
+    obj = cloud_object(bpy, "Big Cube", points)
+    before = snapshot(obj)
+    run, reports = _start(addon, bpy)
+    time.sleep(0.6)
+    assert run.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}
+    t0 = time.monotonic()
+    assert run.handle(bpy.context, _event("ESC", "PRESS")) == {"CANCELLED"}
+    stopped_after = time.monotonic() - t0
+    assert stopped_after < 0.5 and run.job.done and run.job.cancelled
+    assert not run.job._thread.is_alive()
+    assert snapshot(obj) == before
+    assert addon.operators.detect.jobs().running() is None
+    assert "cancelled" in reports.text()
+
+
+def test_right_click_cancels_too(blank, addon):
+    bpy = blank
+    obj = cloud_object(bpy, "Big Cube", shapes.cube(60)[0])
+    before = snapshot(obj)
+    run, _ = _start(addon, bpy)
+    assert run.handle(bpy.context, _event("RIGHTMOUSE", "PRESS")) == {"CANCELLED"}
+    assert snapshot(obj) == before
+
+
+def test_object_removed_during_the_run_gets_no_write(blank, addon):
+    bpy = blank
+    obj = cloud_object(bpy, "Doomed", shapes.cube(24)[0])
+    run, reports = _start(addon, bpy)
+    bpy.data.objects.remove(obj)
+    status, _ = _drive(bpy, run)
+    assert status == {"CANCELLED"} and "removed during the run" in reports.text()
+
+
+def test_points_changed_during_the_run_are_not_overwritten(blank, addon):
+    bpy = blank
+    obj = cloud_object(bpy, "Moving", shapes.cube(24)[0])
+    run, reports = _start(addon, bpy)
+    obj.data.vertices[0].co.x += 0.1
+    status, _ = _drive(bpy, run)
+    assert status == {"CANCELLED"} and "changed during the run" in reports.text()
+    assert "sharp_feature" not in obj.data.attributes
+
+
+def test_file_load_ends_the_worker(blank, addon):
+    bpy = blank
+    cloud_object(bpy, "Big Cube", shapes.cube(70)[0])
+    run, _ = _start(addon, bpy)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert run.job.wait(0.5) and run.job.cancelled
+    assert addon.operators.detect.jobs().running() is None
+
+
+def test_undo_and_redo_restore_the_states(blank):
+    """Every write is Blender data, so the undo system restores the state
+    before the run and redoes it. (Headless Blender pushes no undo step for
+    operators called from Python; the steps are pushed here as the UI does.)"""
+    bpy = blank
+    points, truth = shapes.cube(20)
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    bpy.ops.ed.undo_push(message="start")
+    bpy.ops.ed.undo_push(message="before")
+    before = snapshot(bpy.data.objects["Cube Cloud"])
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="Detect Sharp Features")
+    after = snapshot(bpy.data.objects["Cube Cloud"])
+    assert after != before
+    bpy.ops.ed.undo()
+    assert snapshot(bpy.data.objects["Cube Cloud"]) == before
+    bpy.ops.ed.redo()
+    assert snapshot(bpy.data.objects["Cube Cloud"]) == after
+    assert (attribute(bpy.data.objects["Cube Cloud"].data, "sharp_feature", bool) == truth).all()
+
+
+def _display_parts(bpy, obj):
+    """What the display draws, read at once while the evaluated data lives:
+    ({material name: (N,) point radii}, face count of the evaluated mesh)."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    geometry = obj.evaluated_get(depsgraph).evaluated_geometry()
+    parts = {}
+    refs = geometry.instance_references()
+    for ref in refs:
+        cloud = ref.pointcloud
+        if cloud is not None:
+            (material,) = [m.name for m in cloud.materials]
+            radius = np.zeros(len(cloud.points), dtype=np.float32)
+            cloud.attributes["radius"].data.foreach_get("value", radius)
+            parts[material] = radius
+    faces = len(geometry.mesh.polygons) if geometry.mesh is not None else 0
+    return parts, faces
+
+
+def test_display_draws_every_cloud_point_coloured_by_kind_and_removes_cleanly(blank):
+    bpy = blank
+    points, truth = shapes.cube(20)
+    obj = cloud_object(bpy, "Cube Cloud", points)
+    with pytest.raises(RuntimeError, match="run Detect first"):
+        bpy.ops.object.sharp_features_display()
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    materials_before = set(bpy.data.materials.keys())
+    assert bpy.ops.object.sharp_features_display() == {"FINISHED"}
+    assert [m.type for m in obj.modifiers] == ["NODES"]
+    parts, _ = _display_parts(bpy, obj)
+    kinds = attribute(obj.data, "sharp_kind", np.int32)
+    counts = {name: len(radius) for name, radius in parts.items()}
+    assert counts == {"SharpFeatures Flat": (kinds == 0).sum(),
+                      "SharpFeatures Edge": (kinds == 1).sum(),
+                      "SharpFeatures Corner": (kinds == 2).sum()}
+    colours = {tuple(round(c, 2) for c in bpy.data.materials[n].diffuse_color) for n in parts}
+    assert len(colours) == 3, "three distinct viewport colours"
+    spacing = obj.data["sharp_features_summary"]["spacing"]
+    flat, edge = parts["SharpFeatures Flat"], parts["SharpFeatures Edge"]
+    assert 0.1 * spacing < flat.min() < edge.min() and edge.max() < spacing
+    assert bpy.ops.object.sharp_features_display() == {"FINISHED"}
+    assert len(obj.modifiers) == 0
+    assert "SharpFeatures Display" not in bpy.data.node_groups
+    assert set(bpy.data.materials.keys()) == materials_before
+
+
+def test_display_on_a_mesh_with_faces_draws_only_the_features(blank):
+    bpy = blank
+    obj = subdivided_cube(bpy, cuts=11)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert bpy.ops.object.sharp_features_display() == {"FINISHED"}
+    parts, faces = _display_parts(bpy, obj)
+    kinds = attribute(obj.data, "sharp_kind", np.int32)
+    assert len(parts["SharpFeatures Edge"]) == (kinds == 1).sum()
+    assert len(parts["SharpFeatures Corner"]) == (kinds == 2).sum() == 8
+    assert len(parts.get("SharpFeatures Flat", ())) == 0
+    assert faces == len(obj.data.polygons)
+
+
+def test_clear_removes_results_and_display(blank):
+    bpy = blank
+    obj = subdivided_cube(bpy, cuts=11)
+    before = snapshot(obj)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert bpy.ops.object.sharp_features_display() == {"FINISHED"}
+    assert bpy.ops.object.clear_sharp_features() == {"FINISHED"}
+    assert snapshot(obj) == before
+    assert "SharpFeatures Display" not in bpy.data.node_groups
+    assert bpy.ops.object.clear_sharp_features() == {"CANCELLED"}  # nothing left to clear
+
+
+def test_results_survive_save_and_reload(blank, tmp_path):
+    bpy = blank
+    points, truth = shapes.cube(20)
+    cloud_object(bpy, "Cube Cloud", points)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    path = str(tmp_path / "saved.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["Cube Cloud"]
+    assert (attribute(obj.data, "sharp_feature", bool) == truth).all()
+    assert "SharpFeatures" in obj.vertex_groups
+    assert obj.data["sharp_features_summary"]["features"] == truth.sum()
+
+
+def test_headless_batch_in_a_separate_bpy_process(blank, tmp_path):
+    """What a pipeline runs: open a .blend, detect, save; here with the bpy
+    module (``blender -b file.blend --python-expr ...`` runs the same code)."""
+    bpy = blank
+    points, truth = shapes.cube(20)
+    cloud_object(bpy, "Scan", points)
+    path = str(tmp_path / "scan.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    script = ("import bpy; bpy.ops.wm.read_userpref(); "
+              f"bpy.ops.wm.open_mainfile(filepath={path!r}); "
+              "print(bpy.ops.object.detect_sharp_features('INVOKE_DEFAULT')); "
+              "bpy.ops.wm.save_mainfile()")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=dict(os.environ), timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "{'FINISHED'}" in proc.stdout
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects["Scan"]
+    assert (attribute(obj.data, "sharp_feature", bool) == truth).all()
+
+
+def test_disabling_the_addon_during_a_run_stops_the_worker(blank, addon):
+    bpy = blank
+    cloud_object(bpy, "Big Cube", shapes.cube(70)[0])
+    run, _ = _start(addon, bpy)
+    bpy.ops.preferences.addon_disable(module=ADDON_MODULE)
+    try:
+        assert run.job.wait(0.5) and run.job.cancelled
+        assert not hasattr(bpy.types.Scene, "sharp_features")
+        assert "detect_sharp_features" not in dir(bpy.ops.object)
+    finally:
+        bpy.ops.preferences.addon_enable(module=ADDON_MODULE)
+    assert hasattr(bpy.types.Scene, "sharp_features")
