@@ -1,6 +1,8 @@
 # Two entry points, both documented in the README:
 #   make demo   set up .venv and run the main job on a built-in example
-#   make test   set up .venv and run the whole test suite
+#   make test   set up .venv and run the whole test suite (pytest, then the Blender matrix)
+# and the parts: make extension (per-platform zips in dist/), make test-matrix,
+# make test-unit (pytest only).
 # Downloads are cached under .cache/ (git-ignored), so a second run fetches nothing.
 
 PYTHON311 ?= $(shell command -v python3.11 2>/dev/null || pyenv which python3.11 2>/dev/null)
@@ -10,7 +12,7 @@ STAMP     := $(VENV)/.installed
 export PIP_CACHE_DIR := $(CURDIR)/.cache/pip
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test venv clean
+.PHONY: demo test test-unit test-matrix extension venv clean
 
 venv: $(STAMP)
 
@@ -23,8 +25,16 @@ $(STAMP): requirements-dev.txt
 demo: $(STAMP)
 	$(PY) tools/demo.py
 
-test: $(STAMP)
+test: test-unit test-matrix
+
+test-unit: $(STAMP)
 	$(PY) -m pytest
+
+extension: $(STAMP)
+	$(PY) tools/build_extension.py
+
+test-matrix: extension
+	$(PY) tools/test_matrix.py
 
 clean:
 	rm -rf build dist .pytest_cache

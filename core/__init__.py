@@ -10,9 +10,17 @@ the sensitivity σ and neighbourhood size k (§4.3).
     result.is_feature, result.kind, result.angle
 
 This package never imports bpy, so it runs and is tested without Blender.
+Importing it needs no scipy either: the detector (and with it scipy) loads on
+first use, so the Blender add-on registers and can explain a broken scipy.
 """
 
-from .detector import Cancelled, DetectionResult, detect
 from .parameters import Parameters
 
 __all__ = ["detect", "DetectionResult", "Parameters", "Cancelled"]
+
+
+def __getattr__(name):
+    if name in ("detect", "DetectionResult", "Cancelled"):
+        from . import detector
+        return getattr(detector, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

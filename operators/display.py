@@ -23,8 +23,8 @@ MATERIALS = (
     ("SharpFeatures Corner", 2, (0.05, 0.28, 1.0, 1.0)),
 )
 #: Point radius in units of the cloud's sample spacing; features drawn larger.
-RADIUS_IN_SPACINGS = 0.25
-FEATURE_SCALE = 2.0
+RADIUS_IN_SPACINGS = 0.4
+FEATURE_SCALE = 1.5
 
 
 def _material(name: str, colour) -> bpy.types.Material:
@@ -41,9 +41,11 @@ def _material(name: str, colour) -> bpy.types.Material:
     return mat
 
 
-def _input(node, identifier: str):
-    # Compare's inputs share names per type ("A", "B"); identifiers differ.
-    return next(s for s in node.inputs if s.identifier == identifier)
+def _operands(node):
+    """Compare's A and B for its data type: Blender 4.2-5.0 keep one pair per
+    type (A_INT, B_INT, ...) with the others disabled; 5.1+ keeps one pair."""
+    a, b = [s for s in node.inputs if s.enabled][:2]
+    return a, b
 
 
 def _build_group() -> bpy.types.NodeTree:
@@ -106,8 +108,9 @@ def _build_group() -> bpy.types.NodeTree:
     for i, (name, value, colour) in enumerate(MATERIALS):
         is_kind = node("FunctionNodeCompare", 400, -250 - 200 * i, data_type="INT",
                        operation="EQUAL")
-        links.new(kind.outputs["Attribute"], _input(is_kind, "A_INT"))
-        _input(is_kind, "B_INT").default_value = value
+        a, b = _operands(is_kind)
+        links.new(kind.outputs["Attribute"], a)
+        b.default_value = value
         part = node("GeometryNodeSeparateGeometry", 600, 150 - 200 * i, domain="POINT")
         links.new(feature_radius.outputs["Points"], part.inputs["Geometry"])
         links.new(is_kind.outputs["Result"], part.inputs["Selection"])
@@ -129,6 +132,16 @@ def _socket_id(ng, name: str) -> str:
                 if getattr(item, "in_out", None) == "INPUT" and item.name == name)
 
 
+def _set_input(mod, identifier: str, value) -> None:
+    """A modifier input: RNA properties from Blender 5.2 (``mod.properties.
+    inputs``), ID properties on the modifier before."""
+    inputs = getattr(getattr(mod, "properties", None), "inputs", None)
+    if inputs is not None:
+        getattr(inputs, identifier).value = value
+    else:
+        mod[identifier] = value
+
+
 def has_display(obj) -> bool:
     return obj is not None and obj.modifiers.get(MODIFIER) is not None
 
@@ -140,10 +153,10 @@ def update_display(obj) -> None:
         return
     summary = summary_of(obj) or {}
     spacing = float(summary.get("spacing", 0.0)) or 0.01 * max(obj.dimensions) or 0.01
-    mod[_socket_id(mod.node_group, "Radius")] = RADIUS_IN_SPACINGS * spacing
+    _set_input(mod, _socket_id(mod.node_group, "Radius"), RADIUS_IN_SPACINGS * spacing)
     faces = obj.type == "MESH" and len(obj.data.polygons) > 0
-    mod[_socket_id(mod.node_group, "Show All Points")] = not faces
-    obj.update_tag()
+    _set_input(mod, _socket_id(mod.node_group, "Show All Points"), not faces)
+    obj.update_tag()  # the 5.2+ RNA inputs tag nothing themselves
 
 
 def add_display(obj) -> bpy.types.Modifier:

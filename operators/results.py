@@ -27,7 +27,11 @@ class _OnActiveResults:
         obj = _active(context, self.report)
         if obj is None:
             return {"CANCELLED"}
-        return self.act(context, obj)
+        try:
+            return self.act(context, obj)
+        except Exception as exc:  # a Blender API change, say: a message, not a traceback
+            self.report({"ERROR"}, f"{self.bl_label} failed: {type(exc).__name__}: {exc}")
+            return {"CANCELLED"}
 
 
 class OBJECT_OT_clear_sharp_features(_OnActiveResults, bpy.types.Operator):

@@ -1,0 +1,134 @@
+"""One Blender of the test matrix: install the zip, run the operator, check.
+
+Run by tools/test_matrix.py with the python of a venv that holds one bpy and
+no scipy of its own, so that the zip's bundled wheel is the only scipy there:
+
+    python tools/matrix_check.py ZIP
+
+Prints one JSON line: blender, python, numpy, scipy (as imported inside
+Blender), the scipy path, the checks that failed, and seconds. Exit code 0
+when every check passed. Self-contained: it imports nothing from the repo.
+"""
+
+import json
+import os
+import sys
+import tempfile
+import time
+import traceback
+
+RESOURCES = tempfile.mkdtemp(prefix="sharp-features-matrix-")
+os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
+
+import bpy  # noqa: E402
+import bmesh  # noqa: E402
+import numpy as np  # noqa: E402
+
+ADDON = "bl_ext.user_default.sharp_features"
+
+
+def grid_cube(n: int = 24):
+    """The faces of a cube [-0.5, 0.5]^3 sampled on an n x n grid: the truth
+    is the samples on its 12 edges."""
+    t = np.linspace(-0.5, 0.5, n)
+    g = np.stack(np.meshgrid(t, t, t, indexing="ij"), axis=-1).reshape(-1, 3)
+    on_face = (np.isclose(np.abs(g), 0.5)).sum(axis=1)
+    pts = g[on_face >= 1]
+    return pts, (np.isclose(np.abs(pts), 0.5)).sum(axis=1) >= 2
+
+
+def values(data, name, dtype):
+    attr = data.attributes[name]
+    out = np.zeros(len(attr.data), dtype=dtype)
+    attr.data.foreach_get("value", out)
+    return out
+
+
+def check(failures: list, ok: bool, what: str) -> None:
+    if not ok:
+        failures.append(what)
+
+
+def run(zip_path: str) -> dict:
+    info = {"blender": bpy.app.version_string, "python": sys.version.split()[0]}
+    failures: list[str] = []
+    t0 = time.perf_counter()
+    bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
+                                             enable_on_install=True)
+    check(failures, ADDON in bpy.context.preferences.addons, "enabled")
+    import scipy  # from the extension's bundled wheel, once enabled
+    info.update(numpy=np.__version__, scipy=scipy.__version__,
+                scipy_path=os.path.dirname(scipy.__file__))
+    check(failures, scipy.__file__.startswith(RESOURCES), "scipy is the bundled wheel")
+    import scipy.spatial  # noqa: F401  (the compiled part the detector uses)
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    points, truth = grid_cube()
+    mesh = bpy.data.meshes.new("Cloud")
+    mesh.vertices.add(len(points))
+    mesh.vertices.foreach_set("co", points.astype(np.float32).ravel())
+    cloud = bpy.data.objects.new("Cloud", mesh)
+    bpy.context.scene.collection.objects.link(cloud)
+    bpy.context.view_layer.objects.active = cloud
+    check(failures, bpy.ops.object.detect_sharp_features() == {"FINISHED"}, "cloud run")
+    feature = values(mesh, "sharp_feature", bool)
+    kind = values(mesh, "sharp_kind", np.int32)
+    check(failures, (feature == truth).all(), "cloud features are the cube's edges")
+    check(failures, (kind == 2).sum() == 8, "8 corners")
+    group = cloud.vertex_groups.get("SharpFeatures")
+    check(failures, group is not None, "vertex group")
+    check(failures, bpy.ops.object.sharp_features_display() == {"FINISHED"}, "cloud display on")
+    evaluated = cloud.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    if hasattr(evaluated, "evaluated_geometry"):  # Blender 4.3+
+        geometry = evaluated.evaluated_geometry()
+        drawn = [len(r.pointcloud.points) for r in geometry.instance_references()
+                 if r.pointcloud is not None]
+        check(failures, sum(drawn) == len(points) and len(drawn) == 3,
+              "display draws every point, in three parts by kind")
+    else:
+        check(failures, len(evaluated.data.vertices) == len(points), "display keeps the mesh")
+    check(failures, bpy.ops.object.sharp_features_display() == {"FINISHED"}, "cloud display off")
+    check(failures, bpy.ops.object.detect_sharp_features() == {"FINISHED"}, "rerun")
+    check(failures, [g.name for g in cloud.vertex_groups] == ["SharpFeatures"], "rerun replaces")
+
+    grid = bpy.data.meshes.new("Grid Cube")
+    bm = bmesh.new()
+    bmesh.ops.create_cube(bm, size=2.0)
+    bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=11, use_grid_fill=True)
+    bm.to_mesh(grid)
+    bm.free()
+    cube = bpy.data.objects.new("Grid Cube", grid)
+    bpy.context.scene.collection.objects.link(cube)
+    bpy.context.view_layer.objects.active = cube
+    for mode in ("SHARP", "FREESTYLE"):
+        check(failures, bpy.ops.object.detect_sharp_features(mark_edges=mode) == {"FINISHED"},
+              f"mesh run {mode}")
+        check(failures, grid["sharp_features_summary"]["marked_edges"] == 144,
+              f"{mode}: the 12 x 12 cube edge segments marked")
+    check(failures, values(grid, "sharp_edge", bool).sum() == 144, "sharp_edge attribute")
+    if "use_freestyle_mark" in bpy.types.MeshEdge.bl_rna.properties:
+        marked = sum(e.use_freestyle_mark for e in grid.edges)
+    else:
+        marked = values(grid, "freestyle_edge", bool).sum()
+    check(failures, marked == 144, "Freestyle marks where this Blender keeps them")
+    check(failures, bpy.ops.object.sharp_features_display() == {"FINISHED"}, "display on")
+    check(failures, bpy.ops.object.clear_sharp_features() == {"FINISHED"}, "clear")
+    check(failures, "SharpFeatures Display" not in bpy.data.node_groups, "display removed")
+    info["failures"] = failures
+    info["seconds"] = round(time.perf_counter() - t0, 1)
+    return info
+
+
+def main() -> int:
+    try:
+        info = run(sys.argv[1])
+    except Exception as exc:  # report it in the table, as a failure
+        info = {"blender": bpy.app.version_string, "python": sys.version.split()[0],
+                "failures": [f"{type(exc).__name__}: {exc}"], "seconds": 0.0,
+                "trace": traceback.format_exc()[-1500:]}
+    print("MATRIX " + json.dumps(info), flush=True)
+    return 0 if not info["failures"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

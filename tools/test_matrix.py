@@ -1,0 +1,116 @@
+"""``make test-matrix``: the linux_x64 zip in three Blenders, as users get it.
+
+For each Blender it keeps a venv under ``.cache/matrix/`` (git-ignored) with
+that bpy and no scipy of its own, so the zip's bundled wheel is the only
+scipy there, and runs tools/matrix_check.py in it: install the zip into a
+temporary BLENDER_USER_RESOURCES, enable it, run the operator on a cube
+cloud and a mesh, check the results. Prints a table and exits 1 if any
+Blender failed.
+
+Usage: python tools/test_matrix.py [ZIP]   (default: dist/sharp_features-*-linux_x64.zip)
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MATRIX = os.path.join(REPO, ".cache", "matrix")
+
+#: (name, Python, pip requirements). 4.2 is the LTS floor with the numpy it
+#: ships (1.24.3); 5.0 is the newest on Python 3.11; 5.3 the newest of all.
+BLENDERS = (
+    ("blender-4.2", "3.11", ("bpy==4.2.23", "numpy==1.24.3")),
+    ("blender-5.0", "3.11", ("bpy==5.0.1",)),
+    ("blender-5.3", "3.13", ("bpy==5.3.0",)),
+)
+
+
+def find_python(version: str) -> str:
+    """An interpreter of this version: pyenv's own build, else one on PATH
+    (pyenv's shims are skipped: they fail for versions not selected)."""
+    try:
+        root = subprocess.run(["pyenv", "root"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        root = os.path.expanduser("~/.pyenv")
+    found = sorted(glob.glob(os.path.join(root, "versions", f"{version}.*", "bin", "python")))
+    if found:
+        return found[-1]
+    on_path = shutil.which(f"python{version}")
+    if on_path and "/shims/" not in on_path:
+        return on_path
+    raise SystemExit(f"error: Python {version} not found (pyenv install {version})")
+
+
+def ensure_venv(name: str, python: str, requirements: tuple[str, ...]) -> str:
+    venv = os.path.join(MATRIX, name)
+    py = os.path.join(venv, "bin", "python")
+    stamp = os.path.join(venv, ".installed")
+    wanted = "\n".join(requirements)
+    if os.path.exists(stamp) and open(stamp).read() == wanted:
+        return py
+    shutil.rmtree(venv, ignore_errors=True)
+    subprocess.run([find_python(python), "-m", "venv", venv], check=True)
+    env = dict(os.environ, PIP_CACHE_DIR=os.path.join(REPO, ".cache", "pip"),
+               PIP_DISABLE_PIP_VERSION_CHECK="1")
+    subprocess.run([py, "-m", "pip", "install", "--quiet", *requirements], check=True, env=env)
+    # The bundled wheel must be the only scipy: drop any that came along.
+    subprocess.run([py, "-m", "pip", "uninstall", "--quiet", "--yes", "scipy"], env=env,
+                   capture_output=True)
+    probe = subprocess.run([py, "-c", "import scipy"], capture_output=True)
+    if probe.returncode == 0:
+        raise SystemExit(f"error: {name} venv has a scipy of its own")
+    with open(stamp, "w") as f:
+        f.write(wanted)
+    return py
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv:
+        zip_path = argv[0]
+    else:
+        found = sorted(glob.glob(os.path.join(REPO, "dist", "sharp_features-*-linux_x64.zip")))
+        if not found:
+            raise SystemExit("error: no dist/sharp_features-*-linux_x64.zip: run make extension")
+        zip_path = found[-1]
+    rows = []
+    for name, python, requirements in BLENDERS:
+        t0 = time.perf_counter()
+        py = ensure_venv(name, python, requirements)
+        setup = time.perf_counter() - t0
+        proc = subprocess.run([py, os.path.join(REPO, "tools", "matrix_check.py"), zip_path],
+                              capture_output=True, text=True, timeout=1800)
+        line = next((l for l in proc.stdout.splitlines() if l.startswith("MATRIX ")), None)
+        info = json.loads(line[len("MATRIX "):]) if line else {
+            "blender": name, "python": python, "failures": [f"exit {proc.returncode}"],
+            "seconds": 0.0, "trace": (proc.stdout + proc.stderr)[-1500:]}
+        info["setup"] = round(setup, 1)
+        rows.append(info)
+        if info["failures"]:
+            print(f"--- {name} failed:\n{info.get('trace', '')}\n{proc.stderr[-1500:]}", file=sys.stderr)
+    header = f"{'Blender':<10} {'Python':<8} {'numpy':<8} {'scipy':<8} {'result':<6} {'seconds':>8}  scipy imported from"
+    print(header)
+    print("-" * len(header))
+    for r in rows:
+        result = "pass" if not r["failures"] else "FAIL"
+        where = os.path.relpath(r.get("scipy_path", "?"), r.get("scipy_path", "?").split("/extensions/")[0]) \
+            if "/extensions/" in r.get("scipy_path", "") else r.get("scipy_path", "-")
+        print(f"{r['blender']:<10} {r['python']:<8} {r.get('numpy', '-'):<8} {r.get('scipy', '-'):<8} "
+              f"{result:<6} {r['seconds']:>8.1f}  {where}")
+        for failure in r["failures"]:
+            print(f"    failed: {failure}")
+    failed = sum(bool(r["failures"]) for r in rows)
+    print(f"{len(rows) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
