@@ -6,11 +6,16 @@ closest two clusters are more than σ apart. The result equals
 ``scipy.cluster.hierarchy.fcluster(linkage(d, 'average'), σ, 'distance')``
 up to ties (tests check it).
 
-A block of B neighbourhoods is clustered in lock step: each step merges the
-closest pair of every neighbourhood still below its σ. The Lance–Williams
-update of average linkage, d(r, a∪c) = (|a| d(r,a) + |c| d(r,c)) / (|a|+|c|),
-never falls below min(d(r,a), d(r,c)); so a row's nearest-neighbour cache
-stays right unless its nearest was a or c, and only those rows are rescanned.
+A block of B neighbourhoods is clustered in rounds. Average linkage is
+reducible: the Lance–Williams update d(r, a∪c) = (|a| d(r,a) + |c| d(r,c)) /
+(|a|+|c|) never falls below min(d(r,a), d(r,c)). So a pair of reciprocal
+nearest neighbours (each the other's nearest) stays reciprocal whatever other
+pairs merge, and the greedy closest-pair order merges it before its members
+take part in anything else (the argument behind the nearest-neighbour chain
+algorithm). Each round therefore merges every reciprocal pair within σ of
+every neighbourhood at once, and the clusters at the cut are those of the
+one-pair-at-a-time algorithm (ties aside). A few dozen rounds of whole-array
+numpy replace one Python step per merge.
 """
 
 from __future__ import annotations
@@ -22,62 +27,91 @@ import numpy as np
 from .gauss_map import line_distances
 
 
+def _rows(A, index):
+    """A[b, index[b, i], :] for every b, i: (b, M, cols), by one flat row gather."""
+    b, m, cols = A.shape
+    flat = (index + (np.arange(b) * m)[:, None]).ravel()
+    return A.reshape(b * m, cols)[flat].reshape(b, index.shape[1], cols)
+
+
 def average_linkage_labels(dist: np.ndarray, sigma: np.ndarray | float,
                            tick: Optional[Callable[[], None]] = None,
                            weights: Optional[np.ndarray] = None) -> np.ndarray:
     """Flat clusters of average linkage cut at σ, for a block of distance matrices.
 
     dist: (B, n, n) float64 symmetric, +inf on the diagonal and for items that
-        take no part (they stay singletons). It is overwritten.
+        take no part (they stay singletons). It may be overwritten.
     sigma: scalar or (B,) cut heights; pairs at distance <= σ are merged.
-    tick: called once per merge step (for progress and cancellation).
+    tick: called once per merge round (for progress and cancellation).
     weights: (B, n) initial cluster sizes (items that stand for several equal
         lines); 1 where omitted.
     Returns (B, n) int labels: the smallest item index of each cluster.
     """
     B, n, _ = dist.shape
+    if n == 0:
+        return np.zeros((B, 0), dtype=np.int64)
     sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))
-    size = np.ones((B, n)) if weights is None else np.asarray(weights, dtype=np.float64).copy()
     parent = np.tile(np.arange(n), (B, 1))
-    rowmin = dist.min(axis=2)
-    nearest = dist.argmin(axis=2)
-    alive = np.arange(B)
-    while alive.size:
+    D = dist
+    S = np.ones((B, n)) if weights is None else np.asarray(weights, dtype=np.float64).copy()
+    ids = np.tile(np.arange(n), (B, 1))
+    live = np.arange(B)
+    ok = np.ones((B, n), dtype=bool)
+    while live.size:
         if tick is not None:
             tick()
-        rm = rowmin[alive]
-        i = rm.argmin(axis=1)
-        best = rm[np.arange(alive.size), i]
-        going = best <= sigma[alive]
-        if not going.all():
-            alive, i = alive[going], i[going]
-            if not alive.size:
+        b, m, _ = D.shape
+        if m == 0:
+            break
+        near = D.argmin(axis=2)
+        dmin = np.take_along_axis(D, near[..., None], axis=2)[..., 0]
+        mergeable = ok & (dmin <= sigma[live][:, None])
+        ar = np.arange(m)
+        first = mergeable & (np.take_along_axis(near, near, axis=1) == ar) & (ar < near)
+        has = first.any(axis=1)
+        if not has.all():
+            keep = np.flatnonzero(has)
+            if not keep.size:
                 break
-        j = nearest[alive, i]
-        a, c = np.minimum(i, j), np.maximum(i, j)
-        sa, sc = size[alive, a], size[alive, c]
-        merged = (sa[:, None] * dist[alive, a] + sc[:, None] * dist[alive, c]) / (sa + sc)[:, None]
-        rows = np.arange(alive.size)
-        merged[rows, a] = np.inf
-        merged[rows, c] = np.inf
-        dist[alive, a, :] = merged
-        dist[alive, :, a] = merged
-        dist[alive, c, :] = np.inf
-        dist[alive, :, c] = np.inf
-        size[alive, a] = sa + sc
-        parent[alive, c] = a
-        rowmin[alive, c] = np.inf
-        near = nearest[alive]
-        stale = (near == a[:, None]) | (near == c[:, None])
-        stale[rows, a] = True
-        stale[rows, c] = False
-        sb, sr = np.nonzero(stale)
-        blocks = alive[sb]
-        scan = dist[blocks, sr]
-        rowmin[blocks, sr] = scan.min(axis=1)
-        nearest[blocks, sr] = scan.argmin(axis=1)
-    # Every merge points the larger index at the smaller one; pointer jumping
-    # resolves the chains in log2(n) rounds.
+            live, D, S, ids = live[keep], D[keep], S[keep], ids[keep]
+            near, mergeable, first = near[keep], mergeable[keep], first[keep]
+            b = len(keep)
+        fb, fi = np.nonzero(first)
+        partner = near[fb, fi]
+        second = np.zeros((b, m), dtype=bool)
+        second[fb, partner] = True
+        # Every merge points the larger representative at the smaller;
+        # pointer jumping resolves the chains at the end.
+        ra, rc = ids[fb, fi], ids[fb, partner]
+        parent[live[fb], np.maximum(ra, rc)] = np.minimum(ra, rc)
+        # Items that can't merge any more leave the matrix: an item whose
+        # nearest is beyond σ stays so, as merged distances never fall below
+        # the smaller of the two they replace.
+        survive = mergeable & ~second
+        count = survive.sum(axis=1)
+        M = int(count.max())
+        order = np.argsort(~survive, axis=1, kind="stable")[:, :M]
+        new_ok = np.arange(M) < count[:, None]
+        is_pair = np.take_along_axis(first, order, axis=1) & new_ok
+        other = np.where(is_pair, np.take_along_axis(near, order, axis=1), order)
+        s1 = np.take_along_axis(S, order, axis=1)
+        s2 = np.take_along_axis(S, other, axis=1)
+        tot = np.where(is_pair, s1 + s2, s1)
+        pb, pi = np.nonzero(is_pair)
+        w1 = (s1 / tot)[pb, pi][:, None]
+        w2 = (s2 / tot)[pb, pi][:, None]
+        # Lance–Williams for every merged pair at once: rows, then columns
+        # (by symmetry, the rows of the transpose).
+        R = _rows(D, order)                                   # (b, M, m)
+        R[pb, pi] = w1 * R[pb, pi] + w2 * D[pb, other[pb, pi]]
+        T = np.ascontiguousarray(R.transpose(0, 2, 1))        # (b, m, M)
+        C = _rows(T, order)                                   # (b, M, M): symmetric
+        C[pb, pi] = w1 * C[pb, pi] + w2 * T[pb, other[pb, pi]]
+        C[~new_ok] = np.inf
+        C.transpose(0, 2, 1)[~new_ok] = np.inf
+        C[:, np.arange(M), np.arange(M)] = np.inf
+        ids = np.minimum(np.take_along_axis(ids, order, axis=1), np.take_along_axis(ids, other, axis=1))
+        D, S, ok = C, np.where(new_ok, tot, 1.0), new_ok
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
         parent = np.take_along_axis(parent, parent, axis=1)
     return parent

@@ -58,7 +58,8 @@ def triangle_lines(points: np.ndarray, centres: np.ndarray, neighbours: np.ndarr
 def line_distances(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """(B, n, n) float64 angles between lines (eq. 3); +inf on the diagonal and
     for every pair with an invalid line, so that such lines never merge."""
-    cos = np.abs(np.einsum("bid,bjd->bij", lines, lines))
+    cos = np.matmul(lines, lines.transpose(0, 2, 1))  # batched BLAS, not einsum
+    np.abs(cos, out=cos)
     np.clip(cos, 0.0, 1.0, out=cos)
     dist = np.arccos(cos, out=cos)
     bad = ~valid
