@@ -23,8 +23,13 @@ from __future__ import annotations
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from .gauss_map import line_distances
+
+#: Bytes one block of distance matrices may take (B·m²·8).
+BLOCK_BYTES = 16 * 2 ** 20
 
 
 def _rows(A, index):
@@ -63,11 +68,12 @@ def average_linkage_labels(dist: np.ndarray, sigma: np.ndarray | float,
         b, m, _ = D.shape
         if m == 0:
             break
-        near = D.argmin(axis=2)
-        dmin = np.take_along_axis(D, near[..., None], axis=2)[..., 0]
-        mergeable = ok & (dmin <= sigma[live][:, None])
+        rb = np.arange(b)[:, None]
         ar = np.arange(m)
-        first = mergeable & (np.take_along_axis(near, near, axis=1) == ar) & (ar < near)
+        near = D.argmin(axis=2)
+        dmin = D[rb, ar, near]
+        mergeable = ok & (dmin <= sigma[live][:, None])
+        first = mergeable & (near[rb, near] == ar) & (ar < near)
         has = first.any(axis=1)
         if not has.all():
             keep = np.flatnonzero(has)
@@ -76,6 +82,7 @@ def average_linkage_labels(dist: np.ndarray, sigma: np.ndarray | float,
             live, D, S, ids = live[keep], D[keep], S[keep], ids[keep]
             near, mergeable, first = near[keep], mergeable[keep], first[keep]
             b = len(keep)
+            rb = rb[:b]
         fb, fi = np.nonzero(first)
         partner = near[fb, fi]
         second = np.zeros((b, m), dtype=bool)
@@ -92,25 +99,26 @@ def average_linkage_labels(dist: np.ndarray, sigma: np.ndarray | float,
         M = int(count.max())
         order = np.argsort(~survive, axis=1, kind="stable")[:, :M]
         new_ok = np.arange(M) < count[:, None]
-        is_pair = np.take_along_axis(first, order, axis=1) & new_ok
-        other = np.where(is_pair, np.take_along_axis(near, order, axis=1), order)
-        s1 = np.take_along_axis(S, order, axis=1)
-        s2 = np.take_along_axis(S, other, axis=1)
+        is_pair = first[rb, order] & new_ok
+        other = np.where(is_pair, near[rb, order], order)
+        s1 = S[rb, order]
+        s2 = S[rb, other]
         tot = np.where(is_pair, s1 + s2, s1)
         pb, pi = np.nonzero(is_pair)
-        w1 = (s1 / tot)[pb, pi][:, None]
-        w2 = (s2 / tot)[pb, pi][:, None]
+        w1 = (s1[pb, pi] / tot[pb, pi])[:, None]
+        w2 = (s2[pb, pi] / tot[pb, pi])[:, None]
         # Lance–Williams for every merged pair at once: rows, then columns
         # (by symmetry, the rows of the transpose).
         R = _rows(D, order)                                   # (b, M, m)
-        R[pb, pi] = w1 * R[pb, pi] + w2 * D[pb, other[pb, pi]]
+        po = other[pb, pi]
+        R[pb, pi] = w1 * R[pb, pi] + w2 * D[pb, po]
         T = np.ascontiguousarray(R.transpose(0, 2, 1))        # (b, m, M)
         C = _rows(T, order)                                   # (b, M, M): symmetric
-        C[pb, pi] = w1 * C[pb, pi] + w2 * T[pb, other[pb, pi]]
+        C[pb, pi] = w1 * C[pb, pi] + w2 * T[pb, po]
         C[~new_ok] = np.inf
         C.transpose(0, 2, 1)[~new_ok] = np.inf
         C[:, np.arange(M), np.arange(M)] = np.inf
-        ids = np.minimum(np.take_along_axis(ids, order, axis=1), np.take_along_axis(ids, other, axis=1))
+        ids = np.minimum(ids[rb, order], ids[rb, other])
         D, S, ok = C, np.where(new_ok, tot, 1.0), new_ok
     for _ in range(max(1, int(np.ceil(np.log2(max(n, 2))))) + 1):
         parent = np.take_along_axis(parent, parent, axis=1)
@@ -130,14 +138,96 @@ def cluster_sizes(labels: np.ndarray, valid: np.ndarray) -> np.ndarray:
 DUPLICATE_ANGLE = 1e-9
 
 
+#: Pairs whose cosine is within this of cos σ count as edges too: the graph
+#: may only be coarser than the clustering (a larger component is still
+#: exact), never finer, whatever the rounding of arccos.
+COSINE_SLACK = 1e-12
+
+
+def threshold_components(rep, owner, slot, first, groups, sigma) -> np.ndarray:
+    """(U,) component id of each item: connected components, per point, of
+    the graph whose edges join items within σ (single linkage cut at σ)."""
+    B = len(groups)
+    G = max(int(groups.max()) if B else 0, 1)
+    step = max(1, BLOCK_BYTES // (8 * G * G))
+    limit = np.cos(np.minimum(sigma, np.pi / 2)) - COSINE_SLACK
+    pieces = []
+    for start in range(0, B, step):
+        stop = min(start + step, B)
+        mine = (owner >= start) & (owner < stop)
+        padded = np.zeros((stop - start, G, 3))
+        padded[owner[mine] - start, slot[mine]] = rep[mine]
+        cos = np.abs(np.matmul(padded, padded.transpose(0, 2, 1)))
+        edge = cos >= limit[start:stop, None, None]
+        ok = np.arange(G)[None, :] < groups[start:stop, None]
+        edge &= ok[:, :, None] & ok[:, None, :]
+        edge = np.triu(edge, 1)
+        pb, pi, pj = np.nonzero(edge)
+        pieces.append((first[pb + start] + pi, first[pb + start] + pj))
+    ia = np.concatenate([p[0] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
+    ja = np.concatenate([p[1] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
+    U = len(rep)
+    graph = coo_matrix((np.ones(len(ia), dtype=np.int8), (ia, ja)), shape=(U, U)).tocsr()
+    _, component = connected_components(graph, directed=False)
+    return component
+
+
+def _cluster_components(component, rep, owner, slot, counts, sigma, labels_items, tick) -> None:
+    """Average linkage within every component; writes each item's cluster
+    root (its point's smallest item index in the cluster) into labels_items."""
+    order = np.argsort(component, kind="stable")          # items of a component, by slot
+    comp_sorted = component[order]
+    starts = np.flatnonzero(np.r_[True, comp_sorted[1:] != comp_sorted[:-1]])
+    sizes = np.diff(np.r_[starts, len(order)])
+    # Pairs are connected, hence within σ, hence merged.
+    two = starts[sizes == 2]
+    if len(two):
+        a, c = order[two], order[two + 1]
+        labels_items[owner[c], slot[c]] = slot[a]
+    big = np.flatnonzero(sizes >= 3)
+    if not len(big):
+        return
+    big = big[np.argsort(sizes[big], kind="stable")]
+    at = 0
+    while at < len(big):
+        m0 = sizes[big[at]]
+        # Components of similar size share a padded block of bounded bytes.
+        stop = at + 1
+        limit = max(1, BLOCK_BYTES // (8 * m0 * m0))
+        while stop < len(big) and stop - at < limit and sizes[big[stop]] <= 1.25 * m0:
+            stop += 1
+        chunk = big[at:stop]
+        m = int(sizes[chunk].max())
+        k = len(chunk)
+        local = np.arange(m)
+        take = local[None, :] < sizes[chunk][:, None]                     # (k, m)
+        members = np.where(take, starts[chunk][:, None] + local[None, :], 0)
+        items = order[members]                                            # (k, m)
+        block_lines = np.where(take[..., None], rep[items], 0.0)
+        weights = np.where(take, counts[items], 1.0).astype(np.float64)
+        point = owner[items[:, 0]]
+        lab = average_linkage_labels(line_distances(block_lines, take), sigma[point],
+                                     tick=tick, weights=weights)
+        root = np.take_along_axis(items, lab, axis=1)
+        rows, cols = np.nonzero(take)
+        labels_items[owner[items[rows, cols]], slot[items[rows, cols]]] = slot[root[rows, cols]]
+        at = stop
+
+
 def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | float,
                   tick: Optional[Callable[[], None]] = None) -> np.ndarray:
     """Average-linkage clusters of each point's lines, cut at σ.
 
     lines: (B, n, 3) unit vectors; valid: (B, n) bool. Returns (B, n) labels;
     two valid lines share a label exactly when they are in one cluster.
-    Equal lines are merged into weighted items first, and points are grouped
-    by their number of distinct lines, so the distance matrices stay small.
+    Equal lines are merged into weighted items first. Then each point's items
+    are split into the connected components of their graph with an edge
+    wherever two items are within σ: an average-linkage cluster at the cut
+    never spans two components (two clusters merge only when their mean
+    distance is within σ, so some pair of their items is), and so each
+    component is clustered on its own, exactly. Components of one or two
+    items need no clustering at all; the others are clustered in blocks of
+    similar size, so the distance matrices stay small.
     """
     B, n, _ = lines.shape
     sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))
@@ -163,29 +253,9 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
     item_of_line[rep_valid_idx] = slot[inverse]
     item_of_line = item_of_line.reshape(B, n)
 
-    labels_items = np.full((B, n), -1, dtype=np.int64)
-    order = np.argsort(groups, kind="stable")
-    start = 0
-    while start < B:
-        g = groups[order[start]]
-        # Points with similar item counts share a padded block.
-        stop = np.searchsorted(groups[order], max(g, 1) * 1.25, side="right")
-        stop = max(stop, start + 1)
-        pts = order[start:stop]
-        m = max(int(groups[pts].max()), 1)
-        item_lines = np.zeros((len(pts), m, 3))
-        item_w = np.zeros((len(pts), m))
-        item_ok = np.zeros((len(pts), m), dtype=bool)
-        sel = np.isin(owner, pts)
-        pos = np.empty(B, dtype=np.int64)
-        pos[pts] = np.arange(len(pts))
-        u_idx = np.flatnonzero(sel)
-        item_lines[pos[owner[u_idx]], slot[u_idx]] = rep[u_idx]
-        item_w[pos[owner[u_idx]], slot[u_idx]] = counts[u_idx]
-        item_ok[pos[owner[u_idx]], slot[u_idx]] = True
-        dist = line_distances(item_lines, item_ok)
-        lab = average_linkage_labels(dist, sigma[pts], tick=tick, weights=np.maximum(item_w, 1.0))
-        labels_items[pts, :m] = lab
-        start = stop
+    labels_items = np.tile(np.arange(n), (B, 1))
+    if len(uniq):
+        components = threshold_components(rep, owner, slot, first, groups, sigma)
+        _cluster_components(components, rep, owner, slot, counts, sigma, labels_items, tick)
     out = np.take_along_axis(labels_items, np.maximum(item_of_line, 0), axis=1)
     return np.where(valid, out, -1)

@@ -18,10 +18,10 @@ from .gauss_map import triangle_lines
 from .parameters import Parameters
 from .progress import Progress
 
-#: Bytes one block's distance matrices may take; a block is B·n²·8 bytes.
-#: Small enough that building one block's matrices stays well under the
-#: 0.2 s between cancel checks.
-BLOCK_BYTES = 16 * 2 ** 20
+#: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point).
+#: The clustering bounds its own matrices (core/clustering.py); large blocks
+#: give it many components of each size to cluster in one go.
+BLOCK_BYTES = 24 * 2 ** 20
 
 
 @dataclass
@@ -35,8 +35,8 @@ class TestResult:
 
 
 def block_size(k: int) -> int:
-    n = k * (k - 1) // 2
-    return max(16, BLOCK_BYTES // (8 * n * n))
+    n = max(k * (k - 1) // 2, 1)
+    return max(16, BLOCK_BYTES // (24 * n))
 
 
 def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,

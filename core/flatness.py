@@ -35,11 +35,15 @@ def line_deviation(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
     w = valid.astype(np.float64)
     axis = principal_axes(lines, w)
     cos = np.abs(np.einsum("bnd,bd->bn", lines, axis))
-    angle = np.where(valid, np.arccos(np.clip(cos, 0.0, 1.0)), np.inf)
+    # arccos falls as cos rises, so the median angle is the arccos of the
+    # median cosine: one arccos per point instead of one per line.
+    cos = np.where(valid, np.clip(cos, 0.0, 1.0), -1.0)
     count = valid.sum(axis=1)
-    angle.sort(axis=1)
-    mid = np.take_along_axis(angle, np.maximum((count - 1) // 2, 0)[:, None], axis=1)[:, 0]
-    return np.where(count >= 3, mid, np.inf)
+    cos.sort(axis=1)
+    n = cos.shape[1]
+    rank = n - 1 - np.maximum((count - 1) // 2, 0)          # the median from the top
+    mid = np.take_along_axis(cos, rank[:, None], axis=1)[:, 0]
+    return np.where(count >= 3, np.arccos(np.clip(mid, 0.0, 1.0)), np.inf)
 
 
 def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .flatness import line_deviation
-from .gauss_map import triangle_lines
+from .gauss_map import pair_indices, triangle_lines
 from .neighbourhoods import strided_neighbours
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
@@ -64,12 +64,18 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
         rows = neighbours[sample]
     else:
         rows = neighbours
+    # One line set at the largest k serves every smaller k by masking (see
+    # gauss_map.pair_indices): the same triangles, so the same lines.
+    top = max(ks)
+    if tick is not None:
+        tick()
+    lines, valid = triangle_lines(points, sample, rows, top, min_sine)
+    _, J = pair_indices(top)
     out = {}
     for k in sorted(set(ks)):
         if tick is not None:
             tick()
-        lines, valid = triangle_lines(points, sample, rows, k, min_sine)
-        dev = line_deviation(lines, valid)
+        dev = line_deviation(lines, valid & (J < k))
         dev = dev[np.isfinite(dev)]
         out[k] = float(np.quantile(dev, quantile)) if dev.size else 0.0
     return out
