@@ -169,22 +169,32 @@ def threshold_components(rep, owner, slot, first, groups, sigma) -> np.ndarray:
     U = len(rep)
     graph = coo_matrix((np.ones(len(ia), dtype=np.int8), (ia, ja)), shape=(U, U)).tocsr()
     _, component = connected_components(graph, directed=False)
-    return component
+    # A component whose every pair is within σ (a clique of the graph) is one
+    # cluster: every mean of its distances is within σ too.
+    size = np.bincount(component, minlength=len(component))
+    edges = np.bincount(component[ia], minlength=len(component)) if len(ia) else np.zeros_like(size)
+    clique = edges == size * (size - 1) // 2
+    return component, clique
 
 
-def _cluster_components(component, rep, owner, slot, counts, sigma, labels_items, tick) -> None:
+def _cluster_components(component, clique, rep, owner, slot, counts, sigma, labels_items,
+                        tick) -> None:
     """Average linkage within every component; writes each item's cluster
-    root (its point's smallest item index in the cluster) into labels_items."""
+    root (its point's smallest item index in the cluster) into labels_items.
+    clique: (U,) per component id, True where all its pairs are within σ."""
     order = np.argsort(component, kind="stable")          # items of a component, by slot
     comp_sorted = component[order]
     starts = np.flatnonzero(np.r_[True, comp_sorted[1:] != comp_sorted[:-1]])
     sizes = np.diff(np.r_[starts, len(order)])
-    # Pairs are connected, hence within σ, hence merged.
-    two = starts[sizes == 2]
-    if len(two):
-        a, c = order[two], order[two + 1]
-        labels_items[owner[c], slot[c]] = slot[a]
-    big = np.flatnonzero(sizes >= 3)
+    # Cliques (pairs among them) are one cluster each: every member's root
+    # is the component's first, smallest, item.
+    whole = clique[comp_sorted[starts]] & (sizes >= 2)
+    if whole.any():
+        head = np.repeat(order[starts], sizes)
+        member = np.repeat(whole, sizes)
+        items, heads = order[member], head[member]
+        labels_items[owner[items], slot[items]] = slot[heads]
+    big = np.flatnonzero((sizes >= 3) & ~whole)
     if not len(big):
         return
     big = big[np.argsort(sizes[big], kind="stable")]
@@ -255,7 +265,8 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
 
     labels_items = np.tile(np.arange(n), (B, 1))
     if len(uniq):
-        components = threshold_components(rep, owner, slot, first, groups, sigma)
-        _cluster_components(components, rep, owner, slot, counts, sigma, labels_items, tick)
+        components, clique = threshold_components(rep, owner, slot, first, groups, sigma)
+        _cluster_components(components, clique, rep, owner, slot, counts, sigma, labels_items,
+                            tick)
     out = np.take_along_axis(labels_items, np.maximum(item_of_line, 0), axis=1)
     return np.where(valid, out, -1)

@@ -24,7 +24,14 @@ def principal_axes(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
     lines: (B, n, 3) unit vectors; weights: (B, n) non-negative.
     """
-    tensor = np.einsum("bn,bni,bnj->bij", weights, lines, lines)
+    # The six entries of the symmetric tensor as plain weighted sums (an
+    # einsum over three operands is slow here).
+    x, y, z = lines[..., 0], lines[..., 1], lines[..., 2]
+    wx, wy, wz = weights * x, weights * y, weights * z
+    xx, yy, zz = (wx * x).sum(1), (wy * y).sum(1), (wz * z).sum(1)
+    xy, xz, yz = (wx * y).sum(1), (wx * z).sum(1), (wy * z).sum(1)
+    tensor = np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1),
+                       np.stack([xz, yz, zz], -1)], -2)
     _, vectors = np.linalg.eigh(tensor)
     return vectors[:, :, -1]
 
@@ -34,7 +41,8 @@ def line_deviation(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
     +inf where fewer than 3 lines are valid (no direction can be trusted)."""
     w = valid.astype(np.float64)
     axis = principal_axes(lines, w)
-    cos = np.abs(np.einsum("bnd,bd->bn", lines, axis))
+    cos = np.abs(lines[..., 0] * axis[:, None, 0] + lines[..., 1] * axis[:, None, 1]
+                 + lines[..., 2] * axis[:, None, 2])
     # arccos falls as cos rises, so the median angle is the arccos of the
     # median cosine: one arccos per point instead of one per line.
     cos = np.where(valid, np.clip(cos, 0.0, 1.0), -1.0)

@@ -42,16 +42,25 @@ def triangle_lines(points: np.ndarray, centres: np.ndarray, neighbours: np.ndarr
     """
     I, J = pair_indices(k)
     offsets = points[neighbours[:, :k]] - points[centres][:, None, :]     # (B, k, 3)
-    a, b = offsets[:, I], offsets[:, J]                                    # (B, n, 3)
-    normals = np.cross(a, b)
-    length = np.sqrt(np.einsum("bnd,bnd->bn", normals, normals))
-    la = np.sqrt(np.einsum("bkd,bkd->bk", offsets, offsets))
+    # The cross products component by component: np.cross on (B, n, 3)
+    # arrays is several times slower than six products of (B, n) arrays.
+    ox, oy, oz = (np.ascontiguousarray(offsets[..., d]) for d in range(3))
+    ax, ay, az = ox[:, I], oy[:, I], oz[:, I]
+    bx, by, bz = ox[:, J], oy[:, J], oz[:, J]
+    nx = ay * bz
+    nx -= az * by
+    ny = az * bx
+    ny -= ax * bz
+    nz = ax * by
+    nz -= ay * bx
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    la = np.sqrt(ox * ox + oy * oy + oz * oz)
     scale = la[:, I] * la[:, J]
     with np.errstate(invalid="ignore", divide="ignore"):
         sine = np.where(scale > 0, length / np.where(scale > 0, scale, 1.0), 0.0)
     valid = sine >= max(min_sine, 1e-12)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        lines = np.where(valid[..., None], normals / np.where(length > 0, length, 1.0)[..., None], 0.0)
+    inv = np.where(valid, 1.0 / np.where(length > 0, length, 1.0), 0.0)
+    lines = np.stack((nx * inv, ny * inv, nz * inv), axis=-1)
     return lines, valid
 
 
