@@ -69,9 +69,13 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
     level = accepted.copy()                            # the neighbourhood's current (k, σ)
     accepted = accepted.copy()                         # the highest level a point passed
     nbr = cache.neighbours
-    start_count = max(int(cand.sum()), 1)
-    for _ in range(params.max_iterations):
-        progress.tick(1.0 - cand.sum() / start_count)
+    # Each step gets an equal share of this stage: the steps are as many as
+    # the levels at most, and each one's tests report within its share.
+    lo, hi = progress.span
+    steps = max(1, min(params.max_iterations, top_level))
+    for step in range(params.max_iterations):
+        part = min(step, steps - 1)
+        progress.stage(lo + (hi - lo) * part / steps, lo + (hi - lo) * (part + 1) / steps)
         c = np.flatnonzero(cand & (level < top_level))
         if not c.size:
             break

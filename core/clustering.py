@@ -144,7 +144,7 @@ DUPLICATE_ANGLE = 1e-9
 COSINE_SLACK = 1e-12
 
 
-def threshold_components(rep, owner, slot, first, groups, sigma) -> np.ndarray:
+def threshold_components(rep, owner, slot, first, groups, sigma, tick=None) -> np.ndarray:
     """(U,) component id of each item: connected components, per point, of
     the graph whose edges join items within σ (single linkage cut at σ)."""
     B = len(groups)
@@ -153,6 +153,8 @@ def threshold_components(rep, owner, slot, first, groups, sigma) -> np.ndarray:
     limit = np.cos(np.minimum(sigma, np.pi / 2)) - COSINE_SLACK
     pieces = []
     for start in range(0, B, step):
+        if tick is not None:
+            tick()
         stop = min(start + step, B)
         mine = (owner >= start) & (owner < stop)
         padded = np.zeros((stop - start, G, 3))
@@ -265,7 +267,7 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
 
     labels_items = np.tile(np.arange(n), (B, 1))
     if len(uniq):
-        components, clique = threshold_components(rep, owner, slot, first, groups, sigma)
+        components, clique = threshold_components(rep, owner, slot, first, groups, sigma, tick)
         _cluster_components(components, clique, rep, owner, slot, counts, sigma, labels_items,
                             tick)
     out = np.take_along_axis(labels_items, np.maximum(item_of_line, 0), axis=1)

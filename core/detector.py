@@ -118,7 +118,7 @@ def detect(points, params: Parameters = Parameters(),
                         params.noise_quantile, tick=prog.tick)
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
-    prog.stage(0.05, 0.7 if params.method == "adaptive" else 1.0)
+    prog.stage(0.05, 0.6 if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, params, prog)
     everyone = np.arange(n)
     first = test_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
@@ -132,6 +132,7 @@ def detect(points, params: Parameters = Parameters(),
         # feature at k0 may still be one at k_min, where a neighbourhood is
         # small enough not to span two nearby features (a groove's two rims).
         last = len(levels) - 1
+        prog.stage(0.6, 0.7)
         if last > 0:
             retry = np.flatnonzero(~first.flat & ~first.is_feature)
             cache.ensure(last, retry)

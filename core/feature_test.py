@@ -5,6 +5,9 @@ blocks of points so that memory stays bounded whatever the cloud's size.
 
 from __future__ import annotations
 
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,10 +21,11 @@ from .gauss_map import triangle_lines
 from .parameters import Parameters
 from .progress import Progress
 
-#: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point).
-#: The clustering bounds its own matrices (core/clustering.py); large blocks
-#: give it many components of each size to cluster in one go.
-BLOCK_BYTES = 24 * 2 ** 20
+#: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point):
+#: about 1,400 points at k = 20. Large enough that the clustering finds many
+#: components of each size to cluster in one go, small enough that a block's
+#: steps between progress ticks stay well under the 0.2 s cancel promise.
+BLOCK_BYTES = 6 * 2 ** 20
 
 
 @dataclass
@@ -54,49 +58,87 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
     kind = np.zeros(m, dtype=np.int8)
     angle = np.full(m, 180.0, dtype=np.float32)
     flat = np.zeros(m, dtype=bool)
+    out = TestResult(feat, kind, angle, flat)
     step = block_size(k)
-    for start in range(0, m, step):
-        progress.tick(start / max(m, 1))
-        sel = slice(start, min(start + step, m))
-        centres = which[sel]
-        nbr = neighbours[centres, :k]
-        lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
-        todo = np.arange(len(centres))
-        if flatness is not None:
-            level_flat = is_flat(lines, valid, flatness)
-            flat[sel] = level_flat
-            todo = np.flatnonzero(~level_flat)
-            if not todo.size:
-                continue
-            lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
-        labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
-        # One cluster more than the maximum is kept, since the face test below
-        # may still drop one.
-        count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
-                                                  params.max_clusters + 1,
-                                                  params.min_cluster_relative)
-        out = np.arange(sel.start, sel.stop)[todo]
-        h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
-        if not h.size:
-            continue
-        offsets = points[nbr[h]] - points[centres[h]][:, None, :]
-        votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
-        faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
-        normals = face_normals(lines[h], valid[h], labels[h], top[h])
-        faces &= face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
-        n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
-        hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
-        # On the feature, not beside it: p must lie near the line where two of
-        # its faces meet.
-        member, normal, offset, usable = face_planes(offsets, votes, faces, 2)
-        hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
-        if params.min_split_gain > 0:
-            hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
-        feat[out[h]] = hit
-        if hit.any():
-            g = np.flatnonzero(hit)
-            angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], faces[g], votes[g])
-            distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
-            kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
+    blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
+
+    failed = threading.Event()
+
+    def run(block):
+        if failed.is_set():  # a cancel or an error elsewhere: no new work
+            return
+        try:
+            progress.tick(block[0] / max(m, 1))
+            _test_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
+                        flatness, out)
+        except BaseException:
+            failed.set()
+            raise
+
+    workers = min(worker_count(), len(blocks))
+    if workers > 1:
+        # numpy and scipy release the GIL in their loops; each block writes
+        # only its own slice of the results, so the output is the same
+        # whatever the number of threads.
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run, block) for block in blocks]
+            for future in futures:
+                future.result()  # re-raises Cancelled (or a bug) from a worker
+    else:
+        for block in blocks:
+            run(block)
     kind[~feat] = KIND_NONE
     return TestResult(feat, kind, angle, flat)
+
+
+def worker_count() -> int:
+    """Threads for the feature test: the machine's cores, at most 4."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+def _test_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
+                flatness, result: TestResult) -> None:
+    """test_points on which[start:stop], written into result's arrays."""
+    start, stop = block
+    feat, kind, angle, flat = result.is_feature, result.kind, result.angle, result.flat
+    sel = slice(start, stop)
+    centres = which[sel]
+    nbr = neighbours[centres, :k]
+    lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
+    todo = np.arange(len(centres))
+    if flatness is not None:
+        level_flat = is_flat(lines, valid, flatness)
+        flat[sel] = level_flat
+        todo = np.flatnonzero(~level_flat)
+        if not todo.size:
+            return
+        lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
+    labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
+    # One cluster more than the maximum is kept, since the face test below
+    # may still drop one.
+    count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
+                                              params.max_clusters + 1,
+                                              params.min_cluster_relative)
+    out = np.arange(sel.start, sel.stop)[todo]
+    h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
+    if not h.size:
+        return
+    offsets = points[nbr[h]] - points[centres[h]][:, None, :]
+    votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
+    faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
+    normals = face_normals(lines[h], valid[h], labels[h], top[h])
+    faces &= face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
+    n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
+    hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
+    # On the feature, not beside it: p must lie near the line where two of
+    # its faces meet.
+    member, normal, offset, usable = face_planes(offsets, votes, faces, 2)
+    hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
+    if params.min_split_gain > 0:
+        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
+    feat[out[h]] = hit
+    if hit.any():
+        g = np.flatnonzero(hit)
+        angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], faces[g], votes[g])
+        distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
+        kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)

@@ -32,6 +32,11 @@ class Progress:
         self._span = (start, end)
         self.tick(0.0, force=True)
 
+    @property
+    def span(self) -> tuple[float, float]:
+        """The current stage's [start, end] of the whole run."""
+        return self._span
+
     def tick(self, fraction: float = 0.0, force: bool = False) -> None:
         now = time.monotonic()
         if not force and now - self._last < self._poll:

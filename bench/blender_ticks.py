@@ -1,0 +1,102 @@
+"""UI responsiveness during a run in Blender, with the bpy module: the gaps
+between modal timer ticks, the progress they show, and how fast Esc stops.
+
+Headless Blender fires no timers, so this drives the operator's modal state
+machine (operators.detect.ModalRun) the way Blender's event loop would: a
+TIMER event every 0.1 s on the main thread while the worker runs. A gap
+much longer than 0.1 s is time the main thread (the UI) was blocked, e.g.
+by the worker holding the GIL. Then it starts a second run and presses Esc.
+
+    .venv/bin/python bench/blender_ticks.py [POINTS]     (default 1,000,000)
+"""
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from types import SimpleNamespace
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RESOURCES = tempfile.mkdtemp(prefix="sharp-features-ticks-")
+os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.join(REPO, "bench"))
+from speed import cloud  # noqa: E402
+
+ADDON = "bl_ext.user_default.sharp_features"
+
+
+def install():
+    cli = os.path.join(bpy.utils.resource_path("LOCAL"), "scripts", "addons_core", "bl_pkg",
+                       "cli", "blender_ext.py")
+    subprocess.run([sys.executable, cli, "build", "--source-dir", REPO, "--output-dir", RESOURCES],
+                   check=True, capture_output=True)
+    (name,) = [f for f in os.listdir(RESOURCES) if f.endswith(".zip")]
+    bpy.ops.extensions.package_install_files(filepath=os.path.join(RESOURCES, name),
+                                             repo="user_default", enable_on_install=True)
+    return sys.modules[ADDON]
+
+
+def props():
+    from core.parameters import Parameters
+    d = Parameters()
+    return SimpleNamespace(method="ADAPTIVE", k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
+                           k_min=d.k_min, max_iterations=d.max_iterations,
+                           candidate_share=d.candidate_share, max_clusters=d.max_clusters,
+                           flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
+
+
+def main() -> int:
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
+    addon = install()
+    detect = addon.operators.detect
+    bpy.ops.wm.read_homefile(use_empty=True)
+    points = cloud(n)
+    mesh = bpy.data.meshes.new("Scan")
+    mesh.vertices.add(len(points))
+    mesh.vertices.foreach_set("co", points.astype(np.float32).ravel())
+    obj = bpy.data.objects.new("Scan", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    reports = []
+    t0 = time.perf_counter()
+    prepared, reason = detect.prepare(bpy.context, props())
+    prepare_s = time.perf_counter() - t0
+    run = detect.ModalRun(prepared, lambda kinds, text: reports.append(text))
+    run.start(bpy.context)
+    ticks, fractions, handle_s = [time.perf_counter()], [], []
+    status = {"PASS_THROUGH"}
+    while status == {"PASS_THROUGH"}:
+        time.sleep(0.1)
+        a = time.perf_counter()
+        status = run.handle(bpy.context, SimpleNamespace(type="TIMER", value="NOTHING"))
+        b = time.perf_counter()
+        ticks.append(b)
+        handle_s.append(b - a)
+        fractions.append(run.job.fraction)
+    gaps = np.diff(ticks) - 0.1
+    steps = np.diff(fractions)
+    print(f"points {len(points)}; prepare (copy positions) {prepare_s:.2f} s; run {ticks[-1] - ticks[0]:.1f} s, "
+          f"{len(gaps)} ticks; {status}")
+    print(f"main thread blocked per tick beyond the 0.1 s sleep: median {np.median(gaps) * 1e3:.0f} ms, "
+          f"p99 {np.percentile(gaps, 99) * 1e3:.0f} ms, max {gaps.max() * 1e3:.0f} ms "
+          f"(last tick, which writes the results: {handle_s[-1]:.2f} s)")
+    print(f"progress: {len(set(np.round(fractions, 3)))} distinct values; largest step "
+          f"{100 * steps.max():.1f} %")
+    run2 = detect.ModalRun(detect.prepare(bpy.context, props())[0], lambda kinds, text: None)
+    run2.start(bpy.context)
+    time.sleep(1.0)
+    t = time.perf_counter()
+    run2.handle(bpy.context, SimpleNamespace(type="ESC", value="PRESS"))
+    stopped = time.perf_counter() - t
+    print(f"Esc after 1 s: worker ended in {stopped:.3f} s (done: {run2.job.done})")
+    print(reports[-1] if reports else "")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
