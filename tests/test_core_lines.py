@@ -1,0 +1,206 @@
+"""Feature lines (core/feature_lines.py) on shapes with exact features and
+on the ABC meshes, with coverage and precision (core/line_metrics.py)."""
+
+import glob
+import os
+
+import numpy as np
+import pytest
+
+from core import Parameters, curve_truth, detect, shapes
+from core.feature_lines import FeatureLines, LineParameters, feature_lines, lines_from_result
+from core.line_metrics import coverage, precision, sample_polylines
+from core.neighbourhoods import typical_spacing
+from core.pointio import read_points
+
+from testdata import shared_path
+
+TOL = 1.5  # spacings, as in issue 7
+
+
+def _lines(points, params=Parameters()):
+    result = detect(points, params)
+    return result, lines_from_result(points, result)
+
+
+@pytest.fixture(scope="module")
+def cube_run():
+    points, truth = shapes.cube()
+    return points, truth, _lines(points)[1]
+
+
+@pytest.fixture(scope="module")
+def hole_run():
+    points, truth = shapes.cube_with_hole()
+    return points, truth, _lines(points)[1]
+
+
+def test_cube_gives_one_line_per_edge_meeting_at_the_corners(cube_run):
+    points, truth, fl = cube_run
+    h = fl.spacing
+    assert len(fl.lines) <= 12
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.95
+    assert precision(fl.polylines(), points[truth], TOL * h) >= 0.95
+    # Every edge is covered: the samples of each of the 12 edges, separately.
+    on_edge = (np.abs(np.abs(points) - 0.5) < 1e-9)
+    for a in range(3):
+        u, v = [b for b in range(3) if b != a]
+        for su in (-0.5, 0.5):
+            for sv in (-0.5, 0.5):
+                edge = on_edge[:, u] & on_edge[:, v] & np.isclose(points[:, u], su) \
+                    & np.isclose(points[:, v], sv)
+                assert coverage(points[edge], fl.polylines(), TOL * h) >= 0.95
+    # The corners are the shared ends of three lines each, at the cube's corners.
+    assert len(fl.corners) == 8
+    corner_pos = fl.vertices[fl.corners]
+    assert np.abs(np.abs(corner_pos) - 0.5).max() < 1.5 * h
+    ends = np.concatenate([[l[0], l[-1]] for l in fl.lines])
+    assert (np.bincount(ends)[fl.corners] == 3).all()
+
+
+def test_cube_with_hole_gives_the_rims_as_closed_loops(hole_run):
+    points, truth, fl = hole_run
+    h = fl.spacing
+    closed = [fl.vertices[l] for l, c in zip(fl.lines, fl.closed) if c]
+    assert len(closed) == 2
+    for loop in closed:
+        rho = np.hypot(loop[:, 0], loop[:, 1])
+        assert np.abs(rho - 3.5).max() < TOL * h and np.ptp(loop[:, 2]) < TOL * h
+    assert sorted(round(abs(loop[:, 2].mean())) for loop in closed) == [6, 6]
+    assert len(fl.lines) == 14  # 12 edges and 2 rims
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.95
+    assert precision(fl.polylines(), shapes.distance_to_cube_with_hole_features, TOL * h) >= 0.95
+
+
+def test_planes_45_to_140_degrees_give_one_line():
+    points, truth, _ = shapes.planes()
+    _, fl = _lines(points)
+    h = fl.spacing
+    assert len(fl.lines) == 1 and not fl.closed[0]
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.95
+    assert precision(fl.polylines(), points[truth], TOL * h) >= 0.95
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_noisy_cube_with_hole_still_gives_one_line_per_edge_or_rim(seed):
+    clean, truth = shapes.cube_with_hole()
+    points = shapes.jitter(clean, 0.8, seed=seed)
+    _, fl = _lines(points)
+    h = fl.spacing
+    lengths = fl.lengths() / h
+    print(f"seed {seed}: {fl.summary()}; lengths in spacings {np.round(np.sort(lengths), 1)}")
+    assert len(fl.lines) == 14 and fl.closed.sum() == 2
+    assert lengths.min() > 30  # no fragments: an edge is 46 spacings long
+    assert coverage(clean[truth], fl.polylines(), TOL * h) >= 0.95
+    assert precision(fl.polylines(), shapes.distance_to_cube_with_hole_features, TOL * h) >= 0.95
+
+
+def test_smoothing_stays_within_its_tolerance(hole_run):
+    points, _, fl = hole_run
+    raw = lines_from_result(points, detect(points), LineParameters(smooth_iterations=0))
+    assert [len(l) for l in raw.lines] == [len(l) for l in fl.lines]
+    moved = np.linalg.norm(fl.vertices - raw.vertices, axis=1)
+    assert moved.max() <= fl.params.smooth_tolerance * fl.spacing + 1e-9
+
+
+def test_lines_are_scale_and_placement_free(cube_run):
+    points, truth, fl = cube_run
+    result = detect(points)
+    moved = points * 250.0 + np.array([1e4, -3e3, 42.0])
+    again = lines_from_result(moved, result)
+    assert [len(l) for l in again.lines] == [len(l) for l in fl.lines]
+    assert np.allclose(again.vertices, fl.vertices * 250.0 + np.array([1e4, -3e3, 42.0]),
+                       atol=1e-6 * 250)
+
+
+def test_no_features_give_no_lines():
+    points, _ = shapes.sphere_patch()
+    fl = feature_lines(points, np.zeros(len(points), bool), np.zeros(len(points), np.int8))
+    assert isinstance(fl, FeatureLines) and fl.lines == [] and len(fl.vertices) == 0
+    assert fl.summary().startswith("lines 0")
+
+
+def test_bad_input_raises_one_line_value_errors():
+    points, _ = shapes.cube(8)
+    n = len(points)
+    with pytest.raises(ValueError, match="must match"):
+        feature_lines(points, np.zeros(n - 1, bool), np.zeros(n, np.int8))
+    with pytest.raises(ValueError, match="gap"):
+        feature_lines(points, np.zeros(n, bool), np.zeros(n, np.int8), LineParameters(gap=-1))
+    with pytest.raises(ValueError, match="link_radius"):
+        LineParameters(link_radius=0.5).validated()
+
+
+def test_line_metrics_on_a_known_line():
+    line = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    samples, weights = sample_polylines([line], 0.1)
+    assert len(samples) == 10 and np.isclose(weights.sum(), 1.0)
+    truth = np.stack([np.linspace(0, 2, 21), np.zeros(21), np.zeros(21)], axis=1)
+    assert np.isclose(coverage(truth, [line], 0.05), 11 / 21)
+    assert precision([line + [0, 0.2, 0]], truth, 0.1) == 0.0
+    assert precision([line], truth, 0.1) == 1.0
+
+
+# --------------------------------------------------------------------------- ABC meshes
+
+
+def _report(name, fl, cov, prec, true_curves, extra=""):
+    print(f"{name}: {fl.summary()}; true sharp curves {true_curves}; "
+          f"coverage {cov:.3f}, precision {prec:.3f}{extra}")
+
+
+def test_abc_nef_model_lines_against_its_sharp_curves():
+    folder = shared_path("abc_nef")
+    (obj,) = glob.glob(os.path.join(folder, "*_trimesh_*.obj"))
+    (yml,) = glob.glob(os.path.join(folder, "*_features_*.yml"))
+    points = read_points(obj)                       # the v lines only: a vertex cloud
+    segments = curve_truth.abc_sharp_segments(yml)
+    true_curves = curve_truth.sharp_curve_count(yml)
+    _, fl = _lines(points)
+    h = fl.spacing
+    truth_points = points[np.unique(segments)]
+    dense = curve_truth.segment_samples(points, segments, h / 4)
+    cov = coverage(truth_points, fl.polylines(), TOL * h)
+    prec = precision(fl.polylines(), dense, TOL * h)
+    _report("abc_nef 00000006", fl, cov, prec, true_curves)
+    assert true_curves == 32
+    assert cov >= 0.9 and prec >= 0.9
+    assert len(fl.lines) <= 2 * true_curves
+
+
+def _nhrep_truth():
+    base = os.path.join(shared_path("nhrep"), "00007974_5")
+    points = read_points(base + ".obj")
+    faces = curve_truth.read_obj_faces(base + ".obj")
+    segments = curve_truth.fea_sharp_segments(points, faces, curve_truth.read_fea(base + ".fea"))
+    return points, segments, curve_truth.sharp_curve_count(base + ".yml")
+
+
+def test_nhrep_model_lines_against_its_sharp_curves():
+    """The lines' own share: their precision, their count, and the coverage
+    of the true feature points that the detector found. The detector's
+    defaults find no features on this thin, unevenly sampled plate, so the
+    run uses adaptive k = 12; its recall (about 0.35) bounds the coverage of
+    all true points, which is reported, not asserted."""
+    points, segments, true_curves = _nhrep_truth()
+    assert true_curves == 55
+    truth = np.zeros(len(points), bool)
+    truth[np.unique(segments)] = True
+    result, fl = _lines(points, Parameters(k=12))
+    h = fl.spacing
+    dense = curve_truth.segment_samples(points, segments, h / 4)
+    cov_all = coverage(points[truth], fl.polylines(), TOL * h)
+    found = truth & result.is_feature
+    cov_found = coverage(points[found], fl.polylines(), TOL * h)
+    prec = precision(fl.polylines(), dense, TOL * h)
+    recall = found.sum() / truth.sum()
+    _report("nhrep 00007974_5 (k=12)", fl, cov_all, prec, true_curves,
+            f"; detector recall {recall:.3f}; coverage of the found ones {cov_found:.3f}")
+    assert prec >= 0.9 and cov_found >= 0.9
+    assert len(fl.lines) <= 2 * true_curves
+
+
+def test_nhrep_sharp_edges_are_the_fea_edges_with_a_crease():
+    points, segments, _ = _nhrep_truth()
+    assert 1000 < len(segments) < 1102
+    assert len(np.unique(segments)) > 1000
