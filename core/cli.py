@@ -1,4 +1,4 @@
-"""The command line: ``python -m core detect|evaluate|example ...``.
+"""The command line: ``python -m core detect|lines|evaluate|example ...``.
 
 Errors a user can cause (bad files, bad parameters) print one line on stderr
 and exit with code 2; nothing is written then.
@@ -49,6 +49,38 @@ def _parameters(args) -> Parameters:
                       flatness_deg=args.flatness_deg)
 
 
+#: The line parameters on the command line: (flag, help); lengths in spacings.
+_LINE_FLAGS = {
+    "band_radius": "radius of the midline fit, in spacings",
+    "cell": "node spacing, in spacings",
+    "corner_radius": "corner points this close are one corner, in spacings",
+    "link_radius": "nodes this close are neighbours, in spacings",
+    "spur_length": "cut off free branches shorter than this, in spacings",
+    "gap": "bridge gaps up to this long, in spacings",
+    "gap_angle_deg": "bridge only within this angle of the tangent, degrees",
+    "junction_length": "merge junctions this close, in spacings",
+    "split_angle_deg": "split a line where it turns more than this, degrees",
+    "turn_span": "arc length over which a turn is measured, in spacings",
+    "min_length": "drop lone lines shorter than this, in spacings",
+    "smooth_iterations": "smoothing steps (0 for none)",
+    "smooth_tolerance": "the most smoothing moves a vertex, in spacings",
+}
+
+
+def _add_line_flags(p: argparse.ArgumentParser) -> None:
+    from .feature_lines import LineParameters
+    d = LineParameters()
+    for name, text in _LINE_FLAGS.items():
+        default = getattr(d, name)
+        p.add_argument("--" + name.replace("_", "-"), dest="line_" + name, type=type(default),
+                       default=default, help=f"{text} ({default})")
+
+
+def _line_parameters(args):
+    from .feature_lines import LineParameters
+    return LineParameters(**{name: getattr(args, "line_" + name) for name in _LINE_FLAGS})
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m core",
                      description="Sharp feature detection in point clouds "
@@ -60,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
     det.add_argument("--out", required=True, help="result: .txt (0/1 per point), .npy (bool) or .ply")
     det.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _add_parameter_flags(det)
+
+    ln = sub.add_parser("lines", help="detect the sharp features and chain them into polylines")
+    ln.add_argument("input", help="points: .xyz .txt .pts .ply .obj .off .npy")
+    ln.add_argument("--out", required=True, help="polylines: .obj of v and l elements")
+    ln.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_parameter_flags(ln)
+    _add_line_flags(ln)
 
     ex = sub.add_parser("example", help="write a built-in example cloud")
     ex.add_argument("shape", choices=("cube", "planes", "cube-with-hole"))
@@ -80,6 +119,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "detect":
             return _detect(args)
+        if args.command == "lines":
+            return _lines(args)
         if args.command == "example":
             return _example(args)
         if args.command == "evaluate":
@@ -96,6 +137,22 @@ def _fail(message: str) -> int:
     return EXIT_USAGE
 
 
+def _progress_printer(quiet: bool):
+    """A progress callback that redraws one line on a terminal's stderr, or None."""
+    if quiet or not sys.stderr.isatty():
+        return None
+    t0 = time.monotonic()
+
+    def progress(fraction: float) -> None:
+        print(f"\r{100 * fraction:5.1f} %  {time.monotonic() - t0:6.1f} s", end="", file=sys.stderr)
+    return progress
+
+
+def _end_progress(progress) -> None:
+    if progress:
+        print("\r" + " " * 24 + "\r", end="", file=sys.stderr)
+
+
 def _detect(args) -> int:
     from .detector import detect
     from .pointio import RESULT_SUFFIXES, InputError, read_points, write_result
@@ -110,25 +167,58 @@ def _detect(args) -> int:
     except (InputError, ValueError) as exc:
         return _fail(str(exc))
 
-    progress = None
-    if not args.quiet and sys.stderr.isatty():
-        t0 = time.monotonic()
-
-        def progress(fraction: float) -> None:
-            print(f"\r{100 * fraction:5.1f} %  {time.monotonic() - t0:6.1f} s", end="", file=sys.stderr)
+    progress = _progress_printer(args.quiet)
     try:
         result = detect(points, params, progress=progress)
     except ValueError as exc:
         if progress:
             print(file=sys.stderr)
         return _fail(f"{args.input}: {exc}")
-    if progress:
-        print("\r" + " " * 24 + "\r", end="", file=sys.stderr)
+    _end_progress(progress)
     try:
         write_result(args.out, points, result.is_feature, result.kind, result.angle)
     except InputError as exc:
         return _fail(str(exc))
     print(result.summary(), file=sys.stderr)
+    return 0
+
+
+def _lines(args) -> int:
+    from .detector import detect
+    from .feature_lines import lines_from_result
+    from .lineio import write_lines_obj
+    from .pointio import InputError, read_points
+
+    suffix = os.path.splitext(args.out)[1].lower()
+    if suffix != ".obj":
+        return _fail(f"{args.out}: lines are written as .obj, not '{suffix or '(none)'}'")
+    try:
+        params = _parameters(args).validated()
+        line_params = _line_parameters(args).validated()
+        points = read_points(args.input)
+    except (InputError, ValueError) as exc:
+        return _fail(str(exc))
+    progress = _progress_printer(args.quiet)
+    try:
+        result = detect(points, params,
+                        progress=(lambda f: progress(0.9 * f)) if progress else None)
+        lines = lines_from_result(points, result, line_params)
+    except ValueError as exc:
+        _end_progress(progress)
+        return _fail(f"{args.input}: {exc}")
+    _end_progress(progress)
+    print(result.summary(), file=sys.stderr)
+    if not lines.lines:
+        # Nothing to chain: say so, and leave no empty file behind.
+        return _fail(f"{args.input}: no feature lines ({result.counts['features']} feature "
+                     f"points); nothing written")
+    try:
+        write_lines_obj(args.out, lines.vertices, lines.lines,
+                        comment=f"sharp feature lines of {os.path.basename(args.input)}\n"
+                                f"{lines.summary()}")
+    except InputError as exc:
+        return _fail(str(exc))
+    print(lines.summary(), file=sys.stderr)
     return 0
 
 

@@ -204,3 +204,52 @@ def test_nhrep_sharp_edges_are_the_fea_edges_with_a_crease():
     points, segments, _ = _nhrep_truth()
     assert 1000 < len(segments) < 1102
     assert len(np.unique(segments)) > 1000
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _cli(*args, cwd):
+    import subprocess
+    import sys
+    from testdata import REPO
+    env = {**os.environ, "PYTHONPATH": REPO}
+    return subprocess.run([sys.executable, "-m", "core", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_cli_lines_writes_one_l_per_polyline(tmp_path):
+    from core.lineio import read_lines_obj
+    points, _ = shapes.cube(24)
+    np.savetxt(tmp_path / "cube.xyz", points)
+    ply = tmp_path / "cube.ply"
+    from core.pointio import write_points
+    write_points(str(ply), points)
+    for source in ("cube.xyz", "cube.ply"):
+        out = tmp_path / f"{source}.obj"
+        proc = _cli("lines", source, "--out", out.name, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert "lines 12" in proc.stderr and "corners 8" in proc.stderr and "total length" in proc.stderr
+        vertices, lines = read_lines_obj(str(out))
+        assert len(lines) == 12 and all(len(l) > 10 for l in lines)
+        assert np.abs(np.abs(vertices) - 0.5).min(axis=1).max() < 0.05
+        text = out.read_text().splitlines()
+        assert sum(t.startswith("l ") for t in text) == 12 and not list(tmp_path.glob("*.partial"))
+
+
+@pytest.mark.parametrize("args, message", [
+    (("lines", "missing.xyz", "--out", "x.obj"), "no such file"),
+    (("lines", "cube.xyz", "--out", "x.txt"), "written as .obj"),
+    (("lines", "cube.xyz", "--out", "x.obj", "--gap", "-1"), "gap"),
+    (("lines", "sphere.xyz", "--out", "x.obj"), "no feature lines"),
+    (("lines", "cube.xyz", "--out", "nofolder/x.obj"), "does not exist"),
+])
+def test_cli_lines_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, args, message):
+    np.savetxt(tmp_path / "cube.xyz", shapes.cube(12)[0])
+    np.savetxt(tmp_path / "sphere.xyz", shapes.sphere_patch()[0])
+    proc = _cli(*args, cwd=tmp_path)
+    assert proc.returncode == 2
+    errors = [l for l in proc.stderr.splitlines() if l.startswith("error")]
+    assert len(errors) == 1 and message in errors[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not list(tmp_path.rglob("*.obj")) and not list(tmp_path.rglob("*.partial"))
