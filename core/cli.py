@@ -68,7 +68,7 @@ _LINE_FLAGS = {
 
 
 def _add_line_flags(p: argparse.ArgumentParser) -> None:
-    from .feature_lines import LineParameters
+    from .line_parameters import LineParameters
     d = LineParameters()
     for name, text in _LINE_FLAGS.items():
         default = getattr(d, name)
@@ -77,7 +77,7 @@ def _add_line_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _line_parameters(args):
-    from .feature_lines import LineParameters
+    from .line_parameters import LineParameters
     return LineParameters(**{name: getattr(args, "line_" + name) for name in _LINE_FLAGS})
 
 

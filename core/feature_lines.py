@@ -37,7 +37,7 @@ free end, never per point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -47,55 +47,10 @@ from scipy.sparse.csgraph import connected_components, depth_first_order, dijkst
 from scipy.spatial import cKDTree
 
 from .analysis import KIND_CORNER
+from .line_parameters import LineParameters
 from .progress import Progress
 
-
-@dataclass(frozen=True)
-class LineParameters:
-    """Feature-line parameters; every length is in sample spacings h."""
-
-    #: Feature points within this radius give the local midline (step 1).
-    band_radius: float = 2.0
-    #: Cell size of the node pooling (step 2): about one node per spacing.
-    cell: float = 1.0
-    #: Detected corner points closer than this are one corner (step 2).
-    corner_radius: float = 2.5
-    #: Nodes closer than this are neighbours in the graph (step 3). A cell's
-    #: mean lies within a cell diagonal (1.7 cells) of its neighbour's.
-    link_radius: float = 2.5
-    #: Free branches shorter than this are cut off (step 4).
-    spur_length: float = 4.0
-    #: Free ends are bridged across gaps up to this long (step 5) ...
-    gap: float = 6.0
-    #: ... when the gap lies within this angle (degrees) of the end's tangent.
-    gap_angle_deg: float = 35.0
-    #: Chains shorter than this between two junctions are contracted (step 6).
-    junction_length: float = 3.0
-    #: A line turning by more than this (degrees, over ``turn_span``) is split there.
-    split_angle_deg: float = 50.0
-    #: The arc length (h) on each side of a vertex over which its turn is measured.
-    turn_span: float = 4
-    #: Lines shorter than this that touch no other line are dropped (step 7).
-    min_length: float = 4.0
-    #: Laplacian smoothing steps (step 8); 0 for none.
-    smooth_iterations: int = 8
-    #: The most a vertex may move when smoothed (h): the documented tolerance.
-    smooth_tolerance: float = 0.5
-
-    def validated(self) -> "LineParameters":
-        """self, or ValueError with a one-line reason."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"line parameter {f.name} must be a finite number >= 0, not {value}")
-        for name in ("band_radius", "cell", "link_radius"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"line parameter {name} must be > 0")
-        if self.link_radius < self.cell:
-            raise ValueError(f"link_radius ({self.link_radius}) must be at least cell ({self.cell})")
-        if self.gap_angle_deg > 90 or self.split_angle_deg > 180:
-            raise ValueError("gap_angle_deg must be at most 90 and split_angle_deg at most 180")
-        return self
+__all__ = ["feature_lines", "lines_from_result", "FeatureLines", "LineParameters"]
 
 
 @dataclass

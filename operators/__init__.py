@@ -1,10 +1,11 @@
-"""The Blender operators over core/: detect, clear, display toggle."""
+"""The Blender operators over core/: detect, feature lines, clear, display toggle."""
 
 import bpy
 
-from . import detect, results, settings
+from . import detect, line_settings, lines, results, settings
 
-_classes = (*settings.classes, *detect.classes, *results.classes)
+_classes = (*settings.classes, *line_settings.classes, *detect.classes, *lines.classes,
+            *results.classes)
 
 
 @bpy.app.handlers.persistent
@@ -20,6 +21,7 @@ def register():
     for cls in _classes:
         bpy.utils.register_class(cls)
     settings.register()
+    line_settings.register()
     detect.Session.jobs = detect.JobRegistry()
     bpy.app.handlers.load_pre.append(_cancel_runs)
 
@@ -29,6 +31,7 @@ def unregister():
     detect.Session.jobs = None
     if _cancel_runs in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_cancel_runs)
+    line_settings.unregister()
     settings.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)

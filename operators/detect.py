@@ -128,13 +128,23 @@ class ModalRun:
     writing, {'CANCELLED'} on Esc / right-click, failure or external stop.
     """
 
-    def __init__(self, prepared: Prepared, report):
+    def __init__(self, prepared: Prepared, report, job=None, done=None):
+        """job: the worker to run (default: detection on prepared); done:
+        done(context, job.result) -> status, on the main thread when the job
+        has a result (default: :func:`finish`)."""
         self.prepared = prepared
         self.report = report
-        detect, cancelled, typical_spacing = load_detector()
-        self.job = DetectionJob(prepared.points, prepared.params,
-                                _detect_with_spacing(detect, typical_spacing), cancelled)
+        if job is None:
+            detect, cancelled, typical_spacing = load_detector()
+            job = DetectionJob(prepared.points, prepared.params,
+                               _detect_with_spacing(detect, typical_spacing), cancelled)
+        self.job = job
+        self._done = done if done is not None else self._finish_detection
         self.timer = None
+
+    def _finish_detection(self, context, job_result) -> set:
+        result, spacing = job_result
+        return finish(context, self.prepared, result, spacing, self.report)
 
     def start(self, context) -> None:
         jobs().add(self.prepared.obj_name, self.job)
@@ -188,8 +198,7 @@ class ModalRun:
         if job.error:
             self.report({"ERROR"}, f"Sharp Features: {job.error}")
             return {"CANCELLED"}
-        result, spacing = job.result
-        return finish(context, self.prepared, result, spacing, self.report)
+        return self._done(context, job.result)
 
 
 class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):

@@ -23,7 +23,9 @@ class DetectionJob:
     one-line message for the user) or ``cancelled`` is set.
     """
 
-    def __init__(self, points, params, detect, cancelled_type):
+    def __init__(self, points, params, detect, cancelled_type,
+                 label: str = "Detecting sharp features"):
+        self.label = label
         self.points = points
         self.params = params
         self._detect = detect
@@ -75,7 +77,7 @@ class DetectionJob:
         return self._finished.wait(timeout)
 
     def status_text(self) -> str:
-        return (f"Detecting sharp features: {100 * self.fraction:.0f} %, "
+        return (f"{self.label}: {100 * self.fraction:.0f} %, "
                 f"{self.elapsed:.1f} s (Esc to cancel)")
 
 

@@ -35,6 +35,14 @@ def load_detector():
     return detect, Cancelled, typical_spacing
 
 
+def load_lines():
+    """(feature_lines, Cancelled) from core, or CoreUnavailable."""
+    load_detector()  # the same scipy, and the same message when it is missing
+    from ..core.feature_lines import feature_lines
+    from ..core.progress import Cancelled
+    return feature_lines, Cancelled
+
+
 def core_problem():
     """None when the detector can be loaded, else the message to show."""
     try:

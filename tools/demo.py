@@ -8,6 +8,9 @@
 3. Runs ``bpy.ops.object.detect_sharp_features()`` on the cloud, turns the
    display on, saves ``build/demo_part.blend`` and renders
    ``build/demo_part.png`` with Cycles on the CPU.
+4. Runs ``bpy.ops.object.sharp_features_to_curves()`` on the cloud: the
+   feature lines as a Curve object with a bevel and a dark material, and
+   renders them as ink over the part into ``build/demo_lines.png``.
 
 Run with the repo's venv: ``.venv/bin/python tools/demo.py [--out DIR]``
 (``make demo``; DIR defaults to ``build/``).
@@ -29,6 +32,8 @@ os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
 import bpy  # noqa: E402  (after BLENDER_USER_RESOURCES, which bpy reads on import)
 
 ADDON = "bl_ext.user_default.sharp_features"
+#: The lines' bevel depth, in sample spacings: thin ink strokes over the points.
+LINE_BEVEL = 0.6
 
 
 def install_extension() -> None:
@@ -93,8 +98,8 @@ def sample_cloud(part, spacing: float = 0.035):
     return part
 
 
-def stage_and_render(obj, path: str) -> float:
-    scene = bpy.context.scene
+def stage(scene) -> None:
+    """Camera, sun, a light grey world and Cycles on the CPU, kept fast."""
     cam_data = bpy.data.cameras.new("Camera")
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
@@ -121,6 +126,10 @@ def stage_and_render(obj, path: str) -> float:
     scene.cycles.use_denoising = False
     scene.render.resolution_x, scene.render.resolution_y = 720, 450
     scene.render.resolution_percentage = 100
+
+
+def render(scene, path: str) -> float:
+    """Render the scene's camera to ``path``; returns the seconds taken."""
     scene.render.filepath = path
     t0 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
@@ -129,7 +138,8 @@ def stage_and_render(obj, path: str) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=BUILD, help="folder for demo_part.blend and .png")
+    parser.add_argument("--out", default=BUILD,
+                        help="folder for demo_part.blend, demo_part.png and demo_lines.png")
     out = parser.parse_args().out
     os.makedirs(out, exist_ok=True)
     try:
@@ -148,13 +158,30 @@ def main() -> int:
         blend = os.path.join(out, "demo_part.blend")
         bpy.ops.wm.save_as_mainfile(filepath=blend)
         png = os.path.join(out, "demo_part.png")
-        render_seconds = stage_and_render(part, png)
-        bpy.ops.wm.save_mainfile()
+        scene = bpy.context.scene
+        stage(scene)
+        render_seconds = render(scene, png)
         print(f"part: {summary['points']} points, {summary['features']} features "
               f"({summary['edges']} edge, {summary['corners']} corner); "
               f"operator {seconds:.2f} s; render {render_seconds:.1f} s")
+
+        t0 = time.perf_counter()
+        result = bpy.ops.object.sharp_features_to_curves(output="CURVE", bevel=LINE_BEVEL)
+        seconds = time.perf_counter() - t0
+        if result != {"FINISHED"}:
+            print("error: the feature lines did not finish", file=sys.stderr)
+            return 1
+        lines = bpy.data.objects[part.name + "_feature_lines"]
+        info = dict(lines.data["sharp_feature_lines"])
+        lines_png = os.path.join(out, "demo_lines.png")
+        render_seconds = render(scene, lines_png)
+        bpy.ops.wm.save_mainfile()
+        print(f"lines: {info['lines']} lines ({info['closed']} closed), total length "
+              f"{info['length']:.2f}, {info['corners']} corners; operator {seconds:.2f} s; "
+              f"render {render_seconds:.1f} s")
         print(f"wrote {blend}")
         print(f"wrote {png}")
+        print(f"wrote {lines_png}")
         return 0
     finally:
         shutil.rmtree(RESOURCES, ignore_errors=True)

@@ -7,6 +7,7 @@ import bpy
 from ..operators import display, object_data
 from ..operators.detect import jobs
 from ..operators.runtime import core_problem
+from ..operators.line_settings import LINE_OPTION_NAMES, LINE_PARAMETER_NAMES
 from ..operators.settings import PARAMETER_NAMES
 
 
@@ -83,9 +84,16 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
                             text=f"{name}: {100 * job.fraction:.0f} %, {job.elapsed:.1f} s")
             layout.label(text="Esc to cancel", icon="CANCEL")
         else:
-            op = layout.operator("object.detect_sharp_features", icon="SHARPCURVE")
+            row = layout.row(align=True)
+            op = row.operator("object.detect_sharp_features", text="Detect", icon="SHARPCURVE")
             for name in PARAMETER_NAMES + ("mark_edges", "select"):
                 setattr(op, name, getattr(settings, name))
+            lines = context.scene.sharp_features_lines
+            op = row.operator("object.sharp_features_to_curves", text="Feature Lines",
+                              icon="CURVE_DATA")
+            for name in LINE_PARAMETER_NAMES + LINE_OPTION_NAMES:
+                setattr(op, name, getattr(lines, name))
+        _draw_line_options(layout, context.scene.sharp_features_lines)
 
         summary = object_data.summary_of(obj)
         if summary:
@@ -105,9 +113,29 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
             row.operator("object.clear_sharp_features", text="Clear", icon="X")
 
 
+def _draw_line_options(layout, lines) -> None:
+    """The Feature Lines operator's values (lengths in sample spacings), folded."""
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.prop(lines, "output")
+    col.prop(lines, "show_lines")
+    if lines.show_lines:
+        sub = col.column(align=True)
+        for name in ("gap", "spur_length", "min_length", "split_angle_deg",
+                     "smooth_iterations", "smooth_tolerance"):
+            sub.prop(lines, name)
+        if lines.output == "CURVE":
+            col.prop(lines, "bevel")
+        col.prop(lines, "redetect")
+    if lines.output == "MESH":
+        _wrapped(layout, "Line Art draws the lines with 'Loose Edges'", icon="INFO")
+
+
 def draw_object_menu(self, context):
     self.layout.separator()
     self.layout.operator("object.detect_sharp_features", icon="SHARPCURVE")
+    self.layout.operator("object.sharp_features_to_curves", icon="CURVE_DATA")
 
 
 def draw_select_menu(self, context):

@@ -1,0 +1,212 @@
+"""``bpy.ops.object.sharp_features_to_curves``: feature lines of the active object.
+
+It uses the object's detection results (the ``sharp_feature`` and
+``sharp_kind`` attributes and the summary that Detect writes), or runs the
+detector first when there are none (or with Detect Again), writing those
+results too. The lines become ``<object>_feature_lines``: a Curve object
+with one poly spline per line, or a mesh of loose edges (Output: Mesh
+Edges) that Line Art draws with "Loose Edges". A rerun replaces it.
+
+Interactive (INVOKE with a window) the work runs in a worker thread with
+progress in the status bar and Esc to cancel, as for Detect; headless (EXEC,
+or INVOKE under ``--background``) it runs synchronously. Everything is
+written on the main thread, in one go; a run that fails, is cancelled or
+finds no lines writes nothing.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from . import detect, line_objects, object_data
+from .job import DetectionJob
+from .line_settings import LineProperties, copy_line_settings, line_parameters_from
+from .runtime import CoreUnavailable, load_detector, load_lines
+
+
+class LinesInput:
+    """What a run needs besides the detection's Prepared: the line
+    parameters and options, and the stored results (None: detect first)."""
+
+    def __init__(self, line_params, output, bevel, stored):
+        self.line_params = line_params
+        self.output = output
+        self.bevel = bevel
+        self.stored = stored  # (is_feature, kind, spacing) or None
+
+
+def _stored_results(obj):
+    """(is_feature, kind, spacing) from the object's data, or None."""
+    data = obj.data
+    summary = object_data.summary_of(obj)
+    n = object_data.point_count(obj)
+    attrs = data.attributes
+    if summary is None or object_data.ATTR_FEATURE not in attrs or object_data.ATTR_KIND not in attrs:
+        return None
+    feature, kind = attrs[object_data.ATTR_FEATURE], attrs[object_data.ATTR_KIND]
+    if len(feature.data) != n or len(kind.data) != n or feature.domain != "POINT":
+        return None
+    is_feature = np.zeros(n, dtype=bool)
+    feature.data.foreach_get("value", is_feature)
+    kinds = np.zeros(n, dtype=np.int32)
+    kind.data.foreach_get("value", kinds)
+    return is_feature, kinds, float(summary.get("spacing", 0.0)) or None
+
+
+def prepare_lines(context, props):
+    """((Prepared, LinesInput), None) or (None, one-line reason) for the active object."""
+    try:
+        load_lines()
+        line_params = line_parameters_from(props).validated()
+    except (CoreUnavailable, ValueError) as exc:
+        return None, str(exc)
+    obj = context.active_object
+    if obj is not None and obj.data is not None and line_objects.SUMMARY in obj.data:
+        return None, f"'{obj.name}' holds feature lines already: select the cloud it came from"
+    # Detection's own checks (scipy, a run in progress, the object, its points).
+    settings = getattr(context.scene, "sharp_features", None)
+    prepared, reason = detect.prepare(context, settings if settings is not None else _Defaults())
+    if prepared is None:
+        return None, reason
+    prepared.options = {"select": False, "mark_edges": "NONE"}
+    stored = None if props.redetect else _stored_results(obj)
+    return (prepared, LinesInput(line_params, props.output, float(props.bevel), stored)), None
+
+
+class _Defaults:
+    """The detector's defaults, shaped like the scene settings (no scene settings)."""
+
+    def __init__(self):
+        from ..core.parameters import Parameters
+        d = Parameters()
+        self.method, self.k, self.sigma = d.method.upper(), d.k, d.sigma
+        self.sigma_max, self.k_min, self.max_iterations = d.sigma_max, d.k_min, d.max_iterations
+        self.candidate_share, self.max_clusters = d.candidate_share, d.max_clusters
+        self.flatness_deg = d.flatness_deg
+        self.select, self.mark_edges = False, "NONE"
+
+
+def run_lines(points, work, progress=None, cancel=None):
+    """The worker's job (no bpy): detect when needed, then chain the lines.
+
+    work: (detection Parameters, LinesInput). Returns (DetectionResult or
+    None when the stored results were used, spacing, FeatureLines).
+    """
+    params, lines_input = work
+    detect_fn, _, typical_spacing = load_detector()
+    feature_lines, _ = load_lines()
+    result = None
+    if lines_input.stored is None:
+        result = detect_fn(points, params, cancel=cancel,
+                           progress=(lambda f: progress(0.9 * f)) if progress else None)
+        is_feature, kind, spacing = result.is_feature, result.kind, None
+    else:
+        is_feature, kind, spacing = lines_input.stored
+    spacing = spacing or typical_spacing(points)
+    lines = feature_lines(points, is_feature, kind, lines_input.line_params, spacing=spacing,
+                          cancel=cancel,
+                          progress=(lambda f: progress(0.9 + 0.1 * f)) if progress else None)
+    return result, spacing, lines
+
+
+def finish_lines(context, prepared, lines_input, job_result, report) -> set:
+    """Write a finished run (main thread): detection results if it detected,
+    then the lines object. Returns the operator's status."""
+    result, spacing, lines = job_result
+    if not lines.lines:
+        # Bad input for lines: say so and write nothing, not even the detection.
+        features = int(result.is_feature.sum()) if result is not None \
+            else int(lines_input.stored[0].sum())
+        report({"ERROR"}, f"Sharp Features: no feature lines on '{prepared.obj_name}' "
+                          f"({features} feature points); nothing made. Try Detect with a "
+                          f"higher sensitivity σ or a smaller k")
+        return {"CANCELLED"}
+    if result is not None:
+        status = detect.finish(context, prepared, result, spacing, report)
+        if status != {"FINISHED"}:
+            return status
+    source = bpy.data.objects.get(prepared.obj_name)
+    if source is None:
+        report({"WARNING"}, f"'{prepared.obj_name}' was removed during the run; nothing written")
+        return {"CANCELLED"}
+    if result is None and object_data.fingerprint(source) != prepared.fingerprint:
+        report({"WARNING"}, f"'{source.name}' changed during the run; nothing written (run again)")
+        return {"CANCELLED"}
+    lengths = lines.lengths()
+    summary = {"lines": len(lines.lines), "closed": int(lines.closed.sum()),
+               "length": float(lengths.sum()), "corners": int(len(lines.corners)),
+               "spacing": float(lines.spacing), "seconds": round(float(lines.seconds), 3),
+               "source": source.name, "output": lines_input.output}
+    try:
+        obj = line_objects.write_lines_object(context, source, lines, lines_input.output,
+                                              lines_input.bevel * lines.spacing, summary)
+    except Exception as exc:  # never half an object, never a traceback
+        line_objects.remove_lines_object(line_objects.lines_name(source.name))
+        report({"ERROR"}, f"Sharp Features could not make the lines: {exc}")
+        return {"CANCELLED"}
+    report({"INFO"}, f"Feature lines of '{source.name}': {summary['lines']} lines "
+                     f"({summary['closed']} closed), total length {summary['length']:.4g}, "
+                     f"{summary['corners']} corners -> '{obj.name}'")
+    return {"FINISHED"}
+
+
+def modal_run(prepared, lines_input, report) -> "detect.ModalRun":
+    """The interactive path: a ModalRun (not started) whose worker runs
+    :func:`run_lines` and whose end calls :func:`finish_lines`."""
+    _, cancelled, _ = load_detector()
+    job = DetectionJob(prepared.points, (prepared.params, lines_input), run_lines, cancelled,
+                       label="Feature lines")
+    return detect.ModalRun(
+        prepared, report, job=job,
+        done=lambda context, job_result: finish_lines(context, prepared, lines_input,
+                                                      job_result, report))
+
+
+class OBJECT_OT_sharp_features_to_curves(LineProperties, bpy.types.Operator):
+    """Chain the active object's sharp feature points into lines: a Curve
+    object (or a mesh of loose edges for Line Art), detecting first if needed"""
+
+    bl_idname = "object.sharp_features_to_curves"
+    bl_label = "Feature Lines"
+    bl_options = {"REGISTER", "UNDO"}
+
+    _run = None
+
+    def execute(self, context):
+        ready, reason = prepare_lines(context, self)
+        if ready is None:
+            self.report({"ERROR"}, reason)
+            return {"CANCELLED"}
+        prepared, lines_input = ready
+        try:
+            job_result = run_lines(prepared.points, (prepared.params, lines_input))
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Sharp Features: {exc}")
+            return {"CANCELLED"}
+        return finish_lines(context, prepared, lines_input, job_result, self.report)
+
+    def invoke(self, context, event):
+        settings = getattr(context.scene, "sharp_features_lines", None)
+        if settings is not None:
+            copy_line_settings(settings, self, only_unset=True)
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        ready, reason = prepare_lines(context, self)
+        if ready is None:
+            self.report({"ERROR"}, reason)
+            return {"CANCELLED"}
+        self._run = modal_run(*ready, self.report)
+        self._run.start(context)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        return self._run.handle(context, event)
+
+    def cancel(self, context):
+        if self._run is not None:
+            self._run.cancel(context)
+
+
+classes = (OBJECT_OT_sharp_features_to_curves,)
