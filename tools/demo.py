@@ -10,13 +10,15 @@
    ``build/demo_part.png`` with Cycles on the CPU.
 4. Runs ``bpy.ops.object.sharp_features_to_curves()`` on the cloud: the
    feature lines as a Curve object with a bevel and a dark material, and
-   renders them as ink over the part into ``build/demo_lines.png``.
+   renders them as ink over the part (all points grey) into
+   ``build/demo_lines.png``.
 
 Run with the repo's venv: ``.venv/bin/python tools/demo.py [--out DIR]``
 (``make demo``; DIR defaults to ``build/``).
 """
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
@@ -33,7 +35,7 @@ import bpy  # noqa: E402  (after BLENDER_USER_RESOURCES, which bpy reads on impo
 
 ADDON = "bl_ext.user_default.sharp_features"
 #: The lines' bevel depth, in sample spacings: thin ink strokes over the points.
-LINE_BEVEL = 0.6
+LINE_BEVEL = 0.8
 
 
 def install_extension() -> None:
@@ -136,6 +138,27 @@ def render(scene, path: str) -> float:
     return time.perf_counter() - t0
 
 
+@contextlib.contextmanager
+def neutral_points():
+    """All points drawn grey for a while, so the ink lines stand out alone."""
+    flat = bpy.data.materials["SharpFeatures Flat"]
+    grey = tuple(flat.diffuse_color)
+    saved = []
+    for name in ("SharpFeatures Edge", "SharpFeatures Corner"):
+        mat = bpy.data.materials[name]
+        bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+        saved.append((mat, tuple(mat.diffuse_color), tuple(bsdf.inputs["Base Color"].default_value)))
+        mat.diffuse_color = grey
+        bsdf.inputs["Base Color"].default_value = grey
+    try:
+        yield
+    finally:
+        for mat, diffuse, base in saved:
+            mat.diffuse_color = diffuse
+            next(n for n in mat.node_tree.nodes
+                 if n.type == "BSDF_PRINCIPLED").inputs["Base Color"].default_value = base
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=BUILD,
@@ -174,7 +197,8 @@ def main() -> int:
         lines = bpy.data.objects[part.name + "_feature_lines"]
         info = dict(lines.data["sharp_feature_lines"])
         lines_png = os.path.join(out, "demo_lines.png")
-        render_seconds = render(scene, lines_png)
+        with neutral_points():
+            render_seconds = render(scene, lines_png)
         bpy.ops.wm.save_mainfile()
         print(f"lines: {info['lines']} lines ({info['closed']} closed), total length "
               f"{info['length']:.2f}, {info['corners']} corners; operator {seconds:.2f} s; "

@@ -1,0 +1,77 @@
+"""Prints the feature lines' figures: line counts, coverage and precision
+(within 1.5 sample spacings, core/line_metrics.py) and timings, on the
+shapes with exact features and on the ABC meshes used as vertex-only clouds
+(../shared/data; skipped when absent). A benchmark that prints, not a test.
+
+    .venv/bin/python bench/lines_report.py
+"""
+
+import glob
+import os
+import sys
+import time
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from core import Parameters, curve_truth, detect, shapes  # noqa: E402
+from core.feature_lines import lines_from_result  # noqa: E402
+from core.line_metrics import coverage, precision  # noqa: E402
+from core.neighbourhoods import typical_spacing  # noqa: E402
+from core.pointio import read_points  # noqa: E402
+
+DATA = os.path.join(os.path.dirname(REPO), "shared", "data")
+TOL = 1.5
+
+
+def _row(name, points, truth_points, truth_for_precision, true_curves, params=Parameters()):
+    result = detect(points, params)
+    lines = lines_from_result(points, result)
+    h = lines.spacing
+    cov = coverage(truth_points, lines.polylines(), TOL * h)
+    prec = precision(lines.polylines(), truth_for_precision, TOL * h)
+    print(f"| {name} | {len(points):,} | {true_curves} | {len(lines.lines)} "
+          f"({int(lines.closed.sum())} closed) | {len(lines.corners)} | {cov:.3f} | {prec:.3f} "
+          f"| {result.seconds:.1f} | {lines.seconds:.2f} |", flush=True)
+
+
+def main() -> int:
+    print("| cloud | points | true curves | lines | corners | coverage | precision "
+          "| detect s | lines s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    points, truth = shapes.cube()
+    _row("cube (42 per edge)", points, points[truth], points[truth], 12)
+    points, truth = shapes.cube_with_hole()
+    _row("cube with a hole", points, points[truth], shapes.distance_to_cube_with_hole_features, 14)
+    for seed in (0, 1, 2):
+        noisy = shapes.jitter(points, 0.8, seed=seed)
+        _row(f"cube with a hole, 0.8 % noise (seed {seed})", noisy, points[truth],
+             shapes.distance_to_cube_with_hole_features, 14)
+    points, truth, _ = shapes.planes()
+    _row("planes 45° to 140°", points, points[truth], points[truth], 1)
+    objs = glob.glob(os.path.join(DATA, "abc_nef", "*_trimesh_*.obj"))
+    ymls = glob.glob(os.path.join(DATA, "abc_nef", "*_features_*.yml"))
+    if objs and ymls:
+        points = read_points(objs[0])
+        segments = curve_truth.abc_sharp_segments(ymls[0])
+        dense = curve_truth.segment_samples(points, segments, typical_spacing(points) / 4)
+        _row("ABC 00000006 (abc_nef)", points, points[np.unique(segments)], dense,
+             curve_truth.sharp_curve_count(ymls[0]))
+    base = os.path.join(DATA, "nhrep", "00007974_5")
+    if os.path.exists(base + ".obj"):
+        points = read_points(base + ".obj")
+        faces = curve_truth.read_obj_faces(base + ".obj")
+        segments = curve_truth.fea_sharp_segments(points, faces,
+                                                  curve_truth.read_fea(base + ".fea"))
+        dense = curve_truth.segment_samples(points, segments, typical_spacing(points) / 4)
+        count = curve_truth.sharp_curve_count(base + ".yml")
+        for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12))):
+            _row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense, count,
+                 params)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
