@@ -153,28 +153,38 @@ def _end_progress(progress) -> None:
         print("\r" + " " * 24 + "\r", end="", file=sys.stderr)
 
 
-def _detect(args) -> int:
+def _detect_input(args, progress, share: float = 1.0):
+    """(points, result) of args.input with the detection flags, or the exit
+    code of a user error (already reported). progress gets ``share`` of the run."""
     from .detector import detect
-    from .pointio import RESULT_SUFFIXES, InputError, read_points, write_result
+    from .pointio import InputError, read_points
 
-    suffix = os.path.splitext(args.out)[1].lower()
-    if suffix not in RESULT_SUFFIXES:
-        return _fail(f"{args.out}: unknown output format '{suffix or '(none)'}'; "
-                     f"expected one of {', '.join(RESULT_SUFFIXES)}")
     try:
         params = _parameters(args).validated()
         points = read_points(args.input)
     except (InputError, ValueError) as exc:
         return _fail(str(exc))
-
-    progress = _progress_printer(args.quiet)
     try:
-        result = detect(points, params, progress=progress)
+        result = detect(points, params,
+                        progress=(lambda f: progress(share * f)) if progress else None)
     except ValueError as exc:
-        if progress:
-            print(file=sys.stderr)
+        _end_progress(progress)
         return _fail(f"{args.input}: {exc}")
     _end_progress(progress)
+    return points, result
+
+
+def _detect(args) -> int:
+    from .pointio import RESULT_SUFFIXES, InputError, write_result
+
+    suffix = os.path.splitext(args.out)[1].lower()
+    if suffix not in RESULT_SUFFIXES:
+        return _fail(f"{args.out}: unknown output format '{suffix or '(none)'}'; "
+                     f"expected one of {', '.join(RESULT_SUFFIXES)}")
+    done = _detect_input(args, _progress_printer(args.quiet))
+    if isinstance(done, int):
+        return done
+    points, result = done
     try:
         write_result(args.out, points, result.is_feature, result.kind, result.angle)
     except InputError as exc:
@@ -184,30 +194,23 @@ def _detect(args) -> int:
 
 
 def _lines(args) -> int:
-    from .detector import detect
     from .feature_lines import lines_from_result
     from .lineio import write_lines_obj
-    from .pointio import InputError, read_points
+    from .pointio import InputError
 
     suffix = os.path.splitext(args.out)[1].lower()
     if suffix != ".obj":
         return _fail(f"{args.out}: lines are written as .obj, not '{suffix or '(none)'}'")
     try:
-        params = _parameters(args).validated()
         line_params = _line_parameters(args).validated()
-        points = read_points(args.input)
-    except (InputError, ValueError) as exc:
-        return _fail(str(exc))
-    progress = _progress_printer(args.quiet)
-    try:
-        result = detect(points, params,
-                        progress=(lambda f: progress(0.9 * f)) if progress else None)
-        lines = lines_from_result(points, result, line_params)
     except ValueError as exc:
-        _end_progress(progress)
-        return _fail(f"{args.input}: {exc}")
-    _end_progress(progress)
+        return _fail(str(exc))
+    done = _detect_input(args, _progress_printer(args.quiet))
+    if isinstance(done, int):
+        return done
+    points, result = done
     print(result.summary(), file=sys.stderr)
+    lines = lines_from_result(points, result, line_params)
     if not lines.lines:
         # Nothing to chain: say so, and leave no empty file behind.
         return _fail(f"{args.input}: no feature lines ({result.counts['features']} feature "

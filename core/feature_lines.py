@@ -37,6 +37,7 @@ free end, never per point.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -102,7 +103,6 @@ def feature_lines(points, is_feature, kind, params: LineParameters = LineParamet
     cancel makes the run raise ``core.progress.Cancelled``.
     Raises ValueError (one line) for mismatched arrays or bad parameters.
     """
-    import time
     t0 = time.perf_counter()
     params = params.validated()
     p = np.asarray(points, dtype=np.float64)
@@ -158,10 +158,13 @@ def lines_from_result(points, result, params: LineParameters = LineParameters(),
 # --------------------------------------------------------------------------- steps
 
 
-def _midline(fp: np.ndarray, radius: float, k: int = 24,
-             max_spread_ratio: float = 0.25) -> np.ndarray:
+def _midline(fp: np.ndarray, radius: float, k: int = 48,
+             max_spread_ratio: float = 0.5) -> np.ndarray:
     """(M, 3) each feature point projected onto the principal line of the
-    feature points within ``radius`` (unchanged where they form no line)."""
+    feature points within ``radius`` (at most ``k`` of them), unchanged
+    where they form no line: where the second principal variance exceeds
+    ``max_spread_ratio`` of the first (a corner, a junction, a lone blob).
+    A band five samples wide and six long still has a ratio near 0.4."""
     k = min(k, len(fp))
     dist, idx = cKDTree(fp).query(fp, k=k, workers=-1)
     w = (dist <= radius).astype(np.float64)
@@ -248,19 +251,28 @@ def _chains(n, edges, split=None) -> list:
     origin = np.concatenate([np.arange(n), edges.ravel()])
     total = n + 2 * m
     graph = coo_matrix((np.ones(m), (e[:, 0], e[:, 1])), shape=(total, total)).tocsr()
-    ncomp, label = connected_components(graph, directed=False)
-    used = np.zeros(total, dtype=bool)
-    used[e.ravel()] = True
+    _, label = connected_components(graph, directed=False)
     edeg = np.bincount(e.ravel(), minlength=total)
+    used = edeg > 0
+    # One start per chain: an end (a node with one edge) where there is one.
+    nodes_used = np.flatnonzero(used)
+    rank = np.where(edeg[nodes_used] == 1, 0, 1)
+    order = np.lexsort((rank, label[nodes_used]))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = label[nodes_used[order[1:]]] != label[nodes_used[order[:-1]]]
+    starts = nodes_used[order[first]]
+    # One depth-first walk from a virtual root tied to every start visits the
+    # chains one after the other, each in order along itself.
+    root = total
+    rows = np.concatenate([e[:, 0], np.full(len(starts), root)])
+    cols = np.concatenate([e[:, 1], starts])
+    walk_graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(total + 1, total + 1)).tocsr()
+    walk = depth_first_order(walk_graph, root, directed=False, return_predecessors=False)[1:]
+    cuts = np.flatnonzero(label[walk[1:]] != label[walk[:-1]]) + 1
     chains = []
-    comp_of_edge = label[e[:, 0]]
-    for c in np.unique(comp_of_edge):
-        members = np.flatnonzero((label == c) & used)
-        ends = members[edeg[members] == 1]
-        start = ends[0] if len(ends) else members[0]
-        order = depth_first_order(graph, start, directed=False, return_predecessors=False)
-        chain = origin[order]
-        if len(ends) == 0:
+    for piece in np.split(walk, cuts):
+        chain = origin[piece]
+        if edeg[piece[0]] != 1:         # a cycle: back to its first node
             chain = np.append(chain, chain[0])
         chains.append(chain.astype(np.int64))
     return chains

@@ -16,8 +16,10 @@ from dataclasses import dataclass, fields
 class LineParameters:
     """Feature-line parameters; every length is in sample spacings h."""
 
-    #: Feature points within this radius give the local midline (step 1).
-    band_radius: float = 2.0
+    #: Feature points within this radius give the local midline (step 1):
+    #: wide enough to collapse a band up to about five samples across, so
+    #: two features closer than about 2.5 spacings become one line.
+    band_radius: float = 3.0
     #: Cell size of the node pooling (step 2): about one node per spacing.
     cell: float = 1.0
     #: Detected corner points closer than this are one corner (step 2).

@@ -201,7 +201,27 @@ class ModalRun:
         return self._done(context, job.result)
 
 
-class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
+class ModalOperator:
+    """Operator mixin: the interactive tail of invoke() and modal()/cancel()
+    over a :class:`ModalRun` (shared by Detect and Feature Lines)."""
+
+    _run = None
+
+    def start_modal(self, context, run: ModalRun) -> set:
+        self._run = run
+        run.start(context)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        return self._run.handle(context, event)
+
+    def cancel(self, context):
+        if self._run is not None:
+            self._run.cancel(context)
+
+
+class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionProperties, bpy.types.Operator):
     """Find the sharp edges and corners of the active object from its vertex
     positions alone (no faces or normals needed)"""
 
@@ -213,8 +233,6 @@ class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
                              description="Also mark the mesh edges that follow a feature")
     select: BoolProperty(name="Select Features", default=False,
                          description="Select the detected vertices")
-
-    _run = None
 
     def execute(self, context):
         prepared, reason = prepare(context, self)
@@ -245,17 +263,7 @@ class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
         if prepared is None:
             self.report({"ERROR"}, reason)
             return {"CANCELLED"}
-        self._run = ModalRun(prepared, self.report)
-        self._run.start(context)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        return self._run.handle(context, event)
-
-    def cancel(self, context):
-        if self._run is not None:
-            self._run.cancel(context)
+        return self.start_modal(context, ModalRun(prepared, self.report))
 
 
 classes = (OBJECT_OT_detect_sharp_features,)

@@ -27,7 +27,8 @@ RADIUS_IN_SPACINGS = 0.4
 FEATURE_SCALE = 1.5
 
 
-def _material(name: str, colour) -> bpy.types.Material:
+def material(name: str, colour, roughness: float = 0.45) -> bpy.types.Material:
+    """The material ``name`` (made if missing) in ``colour``, for Solid mode and renders."""
     mat = bpy.data.materials.get(name)
     if mat is None:
         mat = bpy.data.materials.new(name)
@@ -37,7 +38,7 @@ def _material(name: str, colour) -> bpy.types.Material:
     bsdf = next((n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = colour
-        bsdf.inputs["Roughness"].default_value = 0.45
+        bsdf.inputs["Roughness"].default_value = roughness
     return mat
 
 
@@ -115,7 +116,7 @@ def _build_group() -> bpy.types.NodeTree:
         links.new(feature_radius.outputs["Points"], part.inputs["Geometry"])
         links.new(is_kind.outputs["Result"], part.inputs["Selection"])
         paint = node("GeometryNodeSetMaterial", 750, 150 - 200 * i)
-        paint.inputs["Material"].default_value = _material(name, colour)
+        paint.inputs["Material"].default_value = material(name, colour)
         links.new(part.outputs["Selection"], paint.inputs["Geometry"])
         links.new(paint.outputs["Geometry"], painted.inputs["Geometry"])
     last = painted.outputs["Instances"]

@@ -12,6 +12,8 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from .display import material
+
 SUFFIX = "_feature_lines"
 #: The lines' summary, a custom property of the new object's data.
 SUMMARY = "sharp_feature_lines"
@@ -49,17 +51,7 @@ def _free_data_name(collection, name: str) -> None:
 
 def ink_material() -> bpy.types.Material:
     """A dark, matte material: the lines as ink in renders and Solid mode."""
-    mat = bpy.data.materials.get(MATERIAL)
-    if mat is None:
-        mat = bpy.data.materials.new(MATERIAL)
-    mat.diffuse_color = INK
-    if mat.node_tree is None and hasattr(mat, "use_nodes"):
-        mat.use_nodes = True
-    bsdf = next((n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED"), None)
-    if bsdf is not None:
-        bsdf.inputs["Base Color"].default_value = INK
-        bsdf.inputs["Roughness"].default_value = 0.9
-    return mat
+    return material(MATERIAL, INK, roughness=0.9)
 
 
 def _curve_data(name: str, lines, bevel_depth: float) -> bpy.types.Curve:

@@ -163,15 +163,13 @@ def modal_run(prepared, lines_input, report) -> "detect.ModalRun":
                                                       job_result, report))
 
 
-class OBJECT_OT_sharp_features_to_curves(LineProperties, bpy.types.Operator):
+class OBJECT_OT_sharp_features_to_curves(detect.ModalOperator, LineProperties, bpy.types.Operator):
     """Chain the active object's sharp feature points into lines: a Curve
     object (or a mesh of loose edges for Line Art), detecting first if needed"""
 
     bl_idname = "object.sharp_features_to_curves"
     bl_label = "Feature Lines"
     bl_options = {"REGISTER", "UNDO"}
-
-    _run = None
 
     def execute(self, context):
         ready, reason = prepare_lines(context, self)
@@ -196,17 +194,7 @@ class OBJECT_OT_sharp_features_to_curves(LineProperties, bpy.types.Operator):
         if ready is None:
             self.report({"ERROR"}, reason)
             return {"CANCELLED"}
-        self._run = modal_run(*ready, self.report)
-        self._run.start(context)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        return self._run.handle(context, event)
-
-    def cancel(self, context):
-        if self._run is not None:
-            self._run.cancel(context)
+        return self.start_modal(context, modal_run(*ready, self.report))
 
 
 classes = (OBJECT_OT_sharp_features_to_curves,)

@@ -1,4 +1,8 @@
-"""Small scenes for the Blender tests, built through bpy."""
+"""Small scenes for the Blender tests, built through bpy, and helpers to
+drive the modal runs with plain event objects."""
+
+import time
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -73,3 +77,36 @@ def snapshot(obj) -> dict:
             continue
         state["attributes"][(attr.name, attr.domain, attr.data_type)] = values.tobytes()
     return state
+
+
+def event(kind, value="NOTHING"):
+    """A stand-in for a bpy event: type and value only."""
+    return SimpleNamespace(type=kind, value=value)
+
+
+class Reports:
+    """Stands in for an operator's report(): records (kinds, text)."""
+
+    def __init__(self):
+        self.items = []
+
+    def __call__(self, kinds, text):
+        self.items.append((set(kinds), text))
+
+    def text(self):
+        return " | ".join(t for _, t in self.items)
+
+
+def drive(bpy, run, timeout=120.0):
+    """Feed timer events to a ModalRun as Blender would, until it ends:
+    (final status, the job's fraction after each timer event)."""
+    fractions = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = run.handle(bpy.context, event("TIMER"))
+        fractions.append(run.job.fraction)
+        if status != {"PASS_THROUGH"}:
+            return status, fractions
+        assert run.handle(bpy.context, event("MOUSEMOVE")) == {"PASS_THROUGH"}
+        time.sleep(0.05)
+    raise AssertionError("the run did not end")

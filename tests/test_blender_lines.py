@@ -10,7 +10,7 @@ import pytest
 from core import shapes
 from core.line_parameters import LineParameters
 
-from blender_scenes import attribute, cloud_object, snapshot
+from blender_scenes import Reports, attribute, cloud_object, drive, event, snapshot
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -134,29 +134,6 @@ def _line_props(**overrides):
     return SimpleNamespace(**values)
 
 
-class Reports:
-    def __init__(self):
-        self.items = []
-
-    def __call__(self, kinds, text):
-        self.items.append((set(kinds), text))
-
-    def text(self):
-        return " | ".join(t for _, t in self.items)
-
-
-def _drive(bpy, run, timeout=120.0):
-    fractions = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        status = run.handle(bpy.context, SimpleNamespace(type="TIMER", value="NOTHING"))
-        fractions.append(run.job.fraction)
-        if status != {"PASS_THROUGH"}:
-            return status, fractions
-        time.sleep(0.05)
-    raise AssertionError("the run did not end")
-
-
 def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
     bpy = blank
     cloud_object(bpy, "Cube", shapes.cube(40)[0])
@@ -168,7 +145,7 @@ def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
     run.start(bpy.context)
     assert "Feature lines" in run.job.status_text() and "Esc to cancel" in run.job.status_text()
     assert "Cube_feature_lines" not in bpy.data.objects
-    status, fractions = _drive(bpy, run)
+    status, fractions = drive(bpy, run)
     assert status == {"FINISHED"}, reports.text()
     assert fractions == sorted(fractions) and fractions[-1] == 1.0 and len(set(fractions)) > 2
     assert len(bpy.data.objects["Cube_feature_lines"].data.splines) == 12
@@ -186,7 +163,7 @@ def test_escape_cancels_the_lines_run_and_writes_nothing(blank, addon):
     run.start(bpy.context)
     time.sleep(0.5)
     t0 = time.monotonic()
-    assert run.handle(bpy.context, SimpleNamespace(type="ESC", value="PRESS")) == {"CANCELLED"}
+    assert run.handle(bpy.context, event("ESC", "PRESS")) == {"CANCELLED"}
     assert time.monotonic() - t0 < 0.5 and run.job.cancelled
     assert snapshot(obj) == before and "Big Cube_feature_lines" not in bpy.data.objects
 

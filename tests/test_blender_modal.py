@@ -13,7 +13,8 @@ import pytest
 from core import shapes
 from core.parameters import Parameters
 
-from blender_scenes import ADDON_MODULE, attribute, cloud_object, snapshot, subdivided_cube
+from blender_scenes import (ADDON_MODULE, Reports, attribute, cloud_object, drive as _drive,
+                            event as _event, snapshot, subdivided_cube)
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -28,21 +29,6 @@ def _props(**overrides):
     return SimpleNamespace(**values)
 
 
-def _event(kind, value="NOTHING"):
-    return SimpleNamespace(type=kind, value=value)
-
-
-class Reports:
-    def __init__(self):
-        self.items = []
-
-    def __call__(self, kinds, text):
-        self.items.append((set(kinds), text))
-
-    def text(self):
-        return " | ".join(t for _, t in self.items)
-
-
 def _start(addon, bpy, **overrides):
     detect = addon.operators.detect
     prepared, reason = detect.prepare(bpy.context, _props(**overrides))
@@ -51,20 +37,6 @@ def _start(addon, bpy, **overrides):
     run = detect.ModalRun(prepared, reports)
     run.start(bpy.context)
     return run, reports
-
-
-def _drive(bpy, run, timeout=120.0):
-    """Feed timer events as Blender would, until the run ends."""
-    fractions = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        status = run.handle(bpy.context, _event("TIMER"))
-        fractions.append(run.job.fraction)
-        if status != {"PASS_THROUGH"}:
-            return status, fractions
-        assert run.handle(bpy.context, _event("MOUSEMOVE")) == {"PASS_THROUGH"}
-        time.sleep(0.05)
-    raise AssertionError("the run did not end")
 
 
 def test_modal_run_polls_progress_and_writes_on_finish(blank, addon):

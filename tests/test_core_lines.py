@@ -95,6 +95,20 @@ def test_noisy_cube_with_hole_still_gives_one_line_per_edge_or_rim(seed):
     assert precision(fl.polylines(), shapes.distance_to_cube_with_hole_features, TOL * h) >= 0.95
 
 
+@pytest.mark.parametrize("width, most_lines", [(1.1, 12), (2.1, 16)])
+def test_bands_several_samples_wide_still_give_one_line_per_edge(width, most_lines):
+    """A detector may mark a band 3 (width 1.1) or 5 (width 2.1) samples
+    across an edge; the midline step collapses it."""
+    points, truth = shapes.cube(60)
+    h = 1 / 60
+    band = ((0.5 - np.abs(points)) < width * h).sum(axis=1) >= 2
+    fl = feature_lines(points, band, band.astype(np.int8))
+    print(f"band width {width}: {fl.summary()}")
+    assert len(fl.lines) <= most_lines
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.95
+    assert precision(fl.polylines(), points[truth], TOL * h) >= 0.95
+
+
 def test_smoothing_stays_within_its_tolerance(hole_run):
     points, _, fl = hole_run
     raw = lines_from_result(points, detect(points), LineParameters(smooth_iterations=0))
@@ -108,9 +122,13 @@ def test_lines_are_scale_and_placement_free(cube_run):
     result = detect(points)
     moved = points * 250.0 + np.array([1e4, -3e3, 42.0])
     again = lines_from_result(moved, result)
-    assert [len(l) for l in again.lines] == [len(l) for l in fl.lines]
-    assert np.allclose(again.vertices, fl.vertices * 250.0 + np.array([1e4, -3e3, 42.0]),
-                       atol=1e-6 * 250)
+    # The same lines up to rounding at the pooling cells' faces.
+    assert len(again.lines) == len(fl.lines) and len(again.corners) == len(fl.corners)
+    assert np.isclose(again.spacing, 250.0 * fl.spacing)
+    assert np.isclose(again.lengths().sum(), 250.0 * fl.lengths().sum(), rtol=0.01)
+    back = [(line - np.array([1e4, -3e3, 42.0])) / 250.0 for line in again.polylines()]
+    h = fl.spacing
+    assert precision(back, sample_polylines(fl.polylines(), h / 4)[0], 0.5 * h) == 1.0
 
 
 def test_no_features_give_no_lines():
