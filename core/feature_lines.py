@@ -1,7 +1,7 @@
 """Feature lines: the detected sharp points chained into clean polylines.
 
 The paper stops at feature points and names feature-line approximation as
-the next step (§6, after Gumhold et al. 2001). The steps here, all in units
+the next step (as in Gumhold et al. 2001, which it cites). The steps here, all in units
 of the cloud's sample spacing h (so every default is scale-free):
 
 1. **Midline.** The detected points form a band a few samples wide. Each
