@@ -128,13 +128,23 @@ class ModalRun:
     writing, {'CANCELLED'} on Esc / right-click, failure or external stop.
     """
 
-    def __init__(self, prepared: Prepared, report):
+    def __init__(self, prepared: Prepared, report, job=None, done=None):
+        """job: the worker to run (default: detection on prepared); done:
+        done(context, job.result) -> status, on the main thread when the job
+        has a result (default: :func:`finish`)."""
         self.prepared = prepared
         self.report = report
-        detect, cancelled, typical_spacing = load_detector()
-        self.job = DetectionJob(prepared.points, prepared.params,
-                                _detect_with_spacing(detect, typical_spacing), cancelled)
+        if job is None:
+            detect, cancelled, typical_spacing = load_detector()
+            job = DetectionJob(prepared.points, prepared.params,
+                               _detect_with_spacing(detect, typical_spacing), cancelled)
+        self.job = job
+        self._done = done if done is not None else self._finish_detection
         self.timer = None
+
+    def _finish_detection(self, context, job_result) -> set:
+        result, spacing = job_result
+        return finish(context, self.prepared, result, spacing, self.report)
 
     def start(self, context) -> None:
         jobs().add(self.prepared.obj_name, self.job)
@@ -188,11 +198,30 @@ class ModalRun:
         if job.error:
             self.report({"ERROR"}, f"Sharp Features: {job.error}")
             return {"CANCELLED"}
-        result, spacing = job.result
-        return finish(context, self.prepared, result, spacing, self.report)
+        return self._done(context, job.result)
 
 
-class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
+class ModalOperator:
+    """Operator mixin: the interactive tail of invoke() and modal()/cancel()
+    over a :class:`ModalRun` (shared by Detect and Feature Lines)."""
+
+    _run = None
+
+    def start_modal(self, context, run: ModalRun) -> set:
+        self._run = run
+        run.start(context)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        return self._run.handle(context, event)
+
+    def cancel(self, context):
+        if self._run is not None:
+            self._run.cancel(context)
+
+
+class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionProperties, bpy.types.Operator):
     """Find the sharp edges and corners of the active object from its vertex
     positions alone (no faces or normals needed)"""
 
@@ -204,8 +233,6 @@ class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
                              description="Also mark the mesh edges that follow a feature")
     select: BoolProperty(name="Select Features", default=False,
                          description="Select the detected vertices")
-
-    _run = None
 
     def execute(self, context):
         prepared, reason = prepare(context, self)
@@ -236,17 +263,7 @@ class OBJECT_OT_detect_sharp_features(DetectionProperties, bpy.types.Operator):
         if prepared is None:
             self.report({"ERROR"}, reason)
             return {"CANCELLED"}
-        self._run = ModalRun(prepared, self.report)
-        self._run.start(context)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        return self._run.handle(context, event)
-
-    def cancel(self, context):
-        if self._run is not None:
-            self._run.cancel(context)
+        return self.start_modal(context, ModalRun(prepared, self.report))
 
 
 classes = (OBJECT_OT_detect_sharp_features,)
