@@ -88,6 +88,11 @@ def run(zip_path: str) -> dict:
     else:
         check(failures, len(evaluated.data.vertices) == len(points), "display keeps the mesh")
     check(failures, bpy.ops.object.sharp_features_display() == {"FINISHED"}, "cloud display off")
+    check(failures, bpy.ops.object.sharp_features_to_curves() == {"FINISHED"}, "feature lines")
+    curves = bpy.data.objects.get("Cloud_feature_lines")
+    check(failures, curves is not None and curves.type == "CURVE"
+          and 1 <= len(curves.data.splines) <= 12, "the cube's lines: one curve, 12 splines at most")
+    bpy.context.view_layer.objects.active = cloud
     check(failures, bpy.ops.object.detect_sharp_features() == {"FINISHED"}, "rerun")
     check(failures, [g.name for g in cloud.vertex_groups] == ["SharpFeatures"], "rerun replaces")
 
