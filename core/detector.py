@@ -21,6 +21,7 @@ from .feature_test import test_points
 from .analysis import KIND_CORNER, KIND_EDGE
 from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
                              strided_neighbours)
+from .memory import check_fits
 from .noise import choose_stride, noise_floor, project_to_local_planes
 from .parameters import Parameters
 from .progress import Cancelled, Progress
@@ -75,6 +76,31 @@ def check_points(points) -> np.ndarray:
     return p
 
 
+def _no_features(n: int, params: Parameters, seconds: float) -> DetectionResult:
+    return DetectionResult(is_feature=np.zeros(n, dtype=bool), kind=np.zeros(n, dtype=np.int8),
+                           angle=np.full(n, 180.0, dtype=np.float32),
+                           k=np.zeros(n, dtype=np.int16), sigma=np.zeros(n, dtype=np.float32),
+                           seconds=seconds, params=params)
+
+
+def distinct_points(p: np.ndarray) -> tuple[np.ndarray, Optional[np.ndarray]]:
+    """(M, 3) the distinct points, in order of first appearance, and (N,) the
+    index of each input point among them; None when all are distinct.
+
+    Exact copies (scans stitched from overlapping takes, meshes with split
+    vertices) would be each other's nearest neighbours at distance 0, which
+    leaves their triangles degenerate; detecting on the distinct points and
+    handing each copy its original's result avoids that.
+    """
+    _, first, inverse = np.unique(p, axis=0, return_index=True, return_inverse=True)
+    if len(first) == len(p):
+        return p, None
+    order = np.argsort(first)                 # distinct points in input order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return p[first[order]], rank[inverse.ravel()]
+
+
 def detect(points, params: Parameters = Parameters(),
            progress: Optional[Callable[[float], None]] = None,
            cancel: Optional[Callable[[], bool]] = None) -> DetectionResult:
@@ -89,10 +115,17 @@ def detect(points, params: Parameters = Parameters(),
     """
     t0 = time.perf_counter()
     params = params.validated()
-    p = check_points(points)
+    given = check_points(points)
+    if len(given) < params.k + 1:
+        raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
+                         f"{params.k + 1}")
+    p, copies = distinct_points(given)
     n = len(p)
     if n < params.k + 1:
-        raise ValueError(f"the cloud has {n} point(s); k = {params.k} needs at least {params.k + 1}")
+        # Enough points, but nearly all copies of a few (all identical, say):
+        # no surface to speak of, so no feature.
+        return _no_features(len(given), params, time.perf_counter() - t0)
+    check_fits(n, params.k)
     prog = Progress(progress, cancel)
     frame = normalised_frame(p)
 
@@ -148,12 +181,17 @@ def detect(points, params: Parameters = Parameters(),
     idx = accepted
     kind = np.where(features, cache.kind[idx, everyone], 0).astype(np.int8)
     angle = np.where(features, cache.angle[idx, everyone], 180.0).astype(np.float32)
+    k_used = np.where(features, ks[idx], 0).astype(np.int16)
+    sigma_used = np.where(features, sig[idx], 0.0).astype(np.float32)
+    if copies is not None:  # every copy of a point gets that point's result
+        features, kind, angle = features[copies], kind[copies], angle[copies]
+        k_used, sigma_used = k_used[copies], sigma_used[copies]
     return DetectionResult(
         is_feature=features,
         kind=kind,
         angle=angle,
-        k=np.where(features, ks[idx], 0).astype(np.int16),
-        sigma=np.where(features, sig[idx], 0.0).astype(np.float32),
+        k=k_used,
+        sigma=sigma_used,
         seconds=time.perf_counter() - t0,
         params=params,
     )

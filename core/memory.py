@@ -1,0 +1,49 @@
+"""How much memory a run will take, and refusing one that can't fit.
+
+Everything per block is bounded (core/feature_test.py, core/clustering.py);
+what grows with the cloud is per point: the kd-tree, the neighbour lists
+(int64, k+1 per point), the normalised copy, and the results of every
+refinement level. Measured peak on the cube-with-hole bench cloud
+(bench/speed.py): 2.7 GiB at 1M points with k = 20, so about 2.6 KiB a
+point plus a fixed ~0.4 GiB of blocks, libraries and threads.
+"""
+
+from __future__ import annotations
+
+import os
+
+#: Bytes a point takes at k = 20, and the fixed part (measured, see above).
+BYTES_PER_POINT_K20 = 2700
+FIXED_BYTES = 400 * 2 ** 20
+
+
+def estimated_bytes(n: int, k: int) -> int:
+    """Peak bytes of a run on n points at neighbourhood size k (upper estimate)."""
+    per_point = BYTES_PER_POINT_K20 * max(k + 1, 21) / 21
+    return int(FIXED_BYTES + n * per_point)
+
+
+def available_bytes() -> int | None:
+    """Memory the run may take: MemAvailable on Linux, else physical memory;
+    None when the system does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_fits(n: int, k: int, available: int | None = None) -> None:
+    """Raise ValueError, with the sizes, when a run would not fit in memory."""
+    need = estimated_bytes(n, k)
+    have = available_bytes() if available is None else available
+    if have is not None and need > have:
+        raise ValueError(f"the cloud has {n:,} points: detection needs about "
+                         f"{need / 2 ** 30:.1f} GiB of memory and {have / 2 ** 30:.1f} GiB "
+                         f"is available (use fewer points, or free memory)")
