@@ -61,8 +61,36 @@ class Prepared:
         self.fingerprint = object_data.fingerprint(obj)
 
 
-def prepare(context, props):
-    """(Prepared, None) or (None, one-line reason) for the active object."""
+def targets(context) -> list:
+    """The objects a run works on: the active one, then the other selected
+    meshes and point clouds, each once, in selection order."""
+    active = context.active_object
+    out = [active] if active is not None else []
+    for obj in getattr(context, "selected_objects", None) or ():
+        if obj is not active and obj.type in object_data.supported_types():
+            out.append(obj)
+    return out
+
+
+def prepare_all(context, props):
+    """([Prepared], [skip reasons], None) for the targets that can run, or
+    ([], [], the one-line reason) when none can (the active object's)."""
+    objects = targets(context) or [None]
+    ready, reasons = [], []
+    for obj in objects:
+        prepared, reason = prepare(context, props, obj)
+        if prepared is not None:
+            ready.append(prepared)
+        else:
+            reasons.append(reason)
+    if not ready:
+        return [], [], reasons[0]
+    return ready, reasons, None
+
+
+def prepare(context, props, obj=...):
+    """(Prepared, None) or (None, one-line reason) for obj (default: the
+    active object)."""
     try:
         load_detector()
     except CoreUnavailable as exc:
@@ -75,7 +103,8 @@ def prepare(context, props):
         params = parameters_from(props).validated()
     except ValueError as exc:
         return None, str(exc)
-    obj = context.active_object
+    if obj is ...:
+        obj = context.active_object
     reason = object_data.refusal(obj, params.k)
     if reason:
         return None, reason
@@ -201,6 +230,40 @@ class ModalRun:
         return self._done(context, job.result)
 
 
+class BatchRun:
+    """The selected objects in turn, one ModalRun after the other, in one
+    modal operator run and so one undo step. Same interface as ModalRun."""
+
+    def __init__(self, ready: list, report):
+        self.queue = list(ready)
+        self.report = report
+        self.written = 0
+        self.current = ModalRun(self.queue.pop(0), report)
+
+    @property
+    def job(self):
+        return self.current.job
+
+    def start(self, context) -> None:
+        self.current.start(context)
+
+    def handle(self, context, event) -> set:
+        status = self.current.handle(context, event)
+        if status == {"PASS_THROUGH"}:
+            return status
+        if status == {"FINISHED"}:
+            self.written += 1
+            if self.queue:
+                self.current = ModalRun(self.queue.pop(0), self.report)
+                self.current.start(context)
+                return {"PASS_THROUGH"}
+        # Objects already written stay written, and the undo step covers them.
+        return {"FINISHED"} if self.written else status
+
+    def cancel(self, context) -> set:
+        return self.current.cancel(context)
+
+
 class ModalOperator:
     """Operator mixin: the interactive tail of invoke() and modal()/cancel()
     over a :class:`ModalRun` (shared by Detect and Feature Lines)."""
@@ -234,19 +297,29 @@ class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionProperties, bpy.ty
     select: BoolProperty(name="Select Features", default=False,
                          description="Select the detected vertices")
 
-    def execute(self, context):
-        prepared, reason = prepare(context, self)
-        if prepared is None:
+    def _start_batch(self, context):
+        ready, skipped, reason = prepare_all(context, self)
+        if reason:
             self.report({"ERROR"}, reason)
+        for why in skipped:
+            self.report({"WARNING"}, f"Skipped: {why}")
+        return ready
+
+    def execute(self, context):
+        ready = self._start_batch(context)
+        if not ready:
             return {"CANCELLED"}
         detect, cancelled, typical_spacing = load_detector()
-        try:
-            result = detect(prepared.points, prepared.params)
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Sharp Features: {exc}")
-            return {"CANCELLED"}
-        spacing = typical_spacing(prepared.points)
-        return finish(context, prepared, result, spacing, self.report)
+        written = 0
+        for prepared in ready:
+            try:
+                result = detect(prepared.points, prepared.params)
+            except ValueError as exc:
+                self.report({"ERROR"}, f"Sharp Features on '{prepared.obj_name}': {exc}")
+                continue
+            spacing = typical_spacing(prepared.points)
+            written += finish(context, prepared, result, spacing, self.report) == {"FINISHED"}
+        return {"FINISHED"} if written else {"CANCELLED"}
 
     def invoke(self, context, event):
         settings = getattr(context.scene, "sharp_features", None)
@@ -259,11 +332,9 @@ class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionProperties, bpy.ty
                     setattr(self, name, getattr(settings, name))
         if bpy.app.background or context.window is None:
             return self.execute(context)
-        prepared, reason = prepare(context, self)
-        if prepared is None:
-            self.report({"ERROR"}, reason)
+        ready = self._start_batch(context)
+        if not ready:
             return {"CANCELLED"}
-        return self.start_modal(context, ModalRun(prepared, self.report))
-
+        return self.start_modal(context, BatchRun(ready, self.report))
 
 classes = (OBJECT_OT_detect_sharp_features,)

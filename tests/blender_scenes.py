@@ -19,13 +19,13 @@ def link_object(bpy, name: str, data, active: bool = True):
     return obj
 
 
-def cloud_object(bpy, name: str, points: np.ndarray):
+def cloud_object(bpy, name: str, points: np.ndarray, active: bool = True):
     """A vertex-only mesh object: a point cloud as most importers make it."""
     mesh = bpy.data.meshes.new(name)
     mesh.vertices.add(len(points))
     mesh.vertices.foreach_set("co", np.asarray(points, dtype=np.float32).ravel())
     mesh.update()
-    return link_object(bpy, name, mesh)
+    return link_object(bpy, name, mesh, active=active)
 
 
 def subdivided_cube(bpy, cuts: int = 11):
@@ -65,7 +65,8 @@ def snapshot(obj) -> dict:
     data = obj.data
     state = {"attributes": {}, "groups": [g.name for g in obj.vertex_groups],
              "modifiers": [m.name for m in obj.modifiers],
-             "props": sorted(data.keys())}
+             "props": {key: repr(data[key].to_dict() if hasattr(data[key], "to_dict") else data[key])
+                       for key in data.keys()}}
     for attr in data.attributes:
         if attr.data_type in {"FLOAT_VECTOR"}:
             values = np.zeros(3 * len(attr.data), dtype=np.float32)

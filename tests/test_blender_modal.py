@@ -251,3 +251,76 @@ def test_disabling_the_addon_during_a_run_stops_the_worker(blank, addon):
     finally:
         bpy.ops.preferences.addon_enable(module=ADDON_MODULE)
     assert hasattr(bpy.types.Scene, "sharp_features")
+
+
+@pytest.mark.parametrize("at", [0.1, 0.5, 0.9])
+def test_cancel_at_any_point_of_a_run_leaves_the_data_byte_for_byte(blank, addon, at):
+    bpy = blank
+    obj = cloud_object(bpy, "Big Cube", shapes.cube(60)[0])
+    obj.data.attributes.new("user_weight", "FLOAT", "POINT")
+    obj.vertex_groups.new(name="UserGroup")
+    before = snapshot(obj)
+    run, _ = _start(addon, bpy)
+    deadline = time.monotonic() + 120
+    while run.job.fraction < at and not run.job.done and time.monotonic() < deadline:
+        assert run.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}
+        time.sleep(0.02)
+    assert not run.job.done, "the run ended before the cancel point"
+    reached = run.job.fraction
+    assert run.handle(bpy.context, _event("ESC", "PRESS")) == {"CANCELLED"}
+    assert run.job.cancelled and reached >= at
+    assert snapshot(obj) == before
+
+
+def test_two_runs_then_undo_and_redo_step_through_them(blank):
+    bpy = blank
+    points, truth = shapes.cube(20)
+    cloud_object(bpy, "Cube Cloud", points)
+    bpy.ops.ed.undo_push(message="start")
+    bpy.ops.ed.undo_push(message="before")
+    states = [snapshot(bpy.data.objects["Cube Cloud"])]
+    for kwargs in ({}, {"method": "GLOBAL", "k": 12}):
+        assert bpy.ops.object.detect_sharp_features(**kwargs) == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="Detect Sharp Features")
+        states.append(snapshot(bpy.data.objects["Cube Cloud"]))
+    assert states[0] != states[1] != states[2]
+    bpy.ops.ed.undo()
+    assert snapshot(bpy.data.objects["Cube Cloud"]) == states[1]
+    bpy.ops.ed.undo()
+    assert snapshot(bpy.data.objects["Cube Cloud"]) == states[0]
+    bpy.ops.ed.redo()
+    bpy.ops.ed.redo()
+    assert snapshot(bpy.data.objects["Cube Cloud"]) == states[2]
+
+
+def test_modal_batch_runs_the_selected_objects_in_turn_and_esc_keeps_the_done_ones(blank, addon):
+    bpy = blank
+    detect = addon.operators.detect
+    points, truth = shapes.cube(24)
+    objs = [cloud_object(bpy, name, points + i, active=(i == 0))
+            for i, name in enumerate(("A", "B", "C"))]
+    for obj in objs:
+        obj.select_set(True)
+    bpy.context.view_layer.objects.active = objs[0]
+    ready, skipped, reason = detect.prepare_all(bpy.context, _props())
+    assert reason is None and not skipped and [p.obj_name for p in ready] == ["A", "B", "C"]
+    batch = detect.BatchRun(ready, Reports())
+    batch.start(bpy.context)
+    status, _ = _drive(bpy, batch)
+    assert status == {"FINISHED"}
+    for obj in objs:
+        assert (attribute(obj.data, "sharp_feature", bool) == truth).all(), obj.name
+    # Esc during the second object: the first keeps its results, the rest is untouched.
+    for obj in objs:
+        bpy.context.view_layer.objects.active = obj
+        bpy.ops.object.clear_sharp_features()
+    bpy.context.view_layer.objects.active = objs[0]
+    before = [snapshot(o) for o in objs[1:]]
+    batch = detect.BatchRun(detect.prepare_all(bpy.context, _props())[0], Reports())
+    batch.start(bpy.context)
+    while batch.current.prepared.obj_name == "A":
+        assert batch.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}
+        time.sleep(0.02)
+    assert batch.handle(bpy.context, _event("ESC", "PRESS")) == {"FINISHED"}
+    assert "sharp_feature" in objs[0].data.attributes
+    assert [snapshot(o) for o in objs[1:]] == before

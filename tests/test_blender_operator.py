@@ -322,3 +322,63 @@ def test_operator_defaults_are_the_core_defaults(blank):
     assert {i.identifier for i in props["mark_edges"].enum_items} == {
         "NONE", "SHARP", "CREASE", "SEAM", "FREESTYLE"}
     assert props["select"].default is False
+
+
+def test_parent_with_non_uniform_scale_is_honoured(blank):
+    """The world matrix includes the parents': a child under a 1 x 3 x 0.5
+    parent whose world shape is the grid cube gives the cube's features."""
+    bpy = blank
+    points, truth = shapes.cube(16)
+    parent = link_object(bpy, "Parent", None, active=False)
+    parent.scale = (1.0, 3.0, 0.5)
+    parent.rotation_euler = (0.0, 0.4, 0.0)
+    obj = cloud_object(bpy, "Child", points)
+    obj.parent = parent
+    bpy.context.view_layer.update()
+    m = np.array(obj.matrix_world)
+    local = (points - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+    obj.data.vertices.foreach_set("co", local.astype(np.float32).ravel())
+    obj.data.update()
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert (_results(obj)[0] == truth).all()
+
+
+def test_shape_keys_use_the_basis_shape(blank, cube_cloud):
+    """Documented: the original mesh is read, and with shape keys that is the
+    basis; a key that squashes the cloud flat does not change the result."""
+    bpy = blank
+    points, truth = cube_cloud
+    obj = cloud_object(bpy, "Keyed", points)
+    obj.shape_key_add(name="Basis")
+    flat = obj.shape_key_add(name="Flat")
+    for point in flat.data:
+        point.co.z = 0.0
+    flat.value = 1.0
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    assert (_results(obj)[0] == truth).all()
+
+
+def test_several_selected_objects_are_run_in_turn(blank, cube_cloud):
+    bpy = blank
+    points, truth = cube_cloud
+    first = cloud_object(bpy, "First", points)
+    second = cloud_object(bpy, "Second", points + 5.0, active=False)
+    second.select_set(True)
+    camera = link_object(bpy, "Cam", bpy.data.cameras.new("Cam"), active=False)
+    camera.select_set(True)  # not a mesh or point cloud: not a target, not an error
+    few = cloud_object(bpy, "Few", points[:10], active=False)
+    few.select_set(True)
+    bpy.context.view_layer.objects.active = first
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    for obj in (first, second):
+        assert (_results(obj)[0] == truth).all(), obj.name
+    assert "sharp_feature" not in few.data.attributes  # skipped, with a warning
+
+
+def test_only_unusable_objects_selected_is_refused(blank):
+    bpy = blank
+    empty = link_object(bpy, "Empty Mesh", bpy.data.meshes.new("Empty Mesh"))
+    other = link_object(bpy, "Other", bpy.data.meshes.new("Other"), active=False)
+    other.select_set(True)
+    bpy.context.view_layer.objects.active = empty
+    _refused(bpy, "'Empty Mesh' has no vertices")
