@@ -218,6 +218,13 @@ class ModalRun:
             job.cancel(wait=0.5)
             self._end(context)
             return {"CANCELLED"}
+        if bpy.data.objects.get(self.prepared.obj_name) is None:
+            # The object was deleted: its run has nothing left to write to.
+            job.cancel(wait=0.5)
+            self._end(context)
+            self.report({"WARNING"}, f"'{self.prepared.obj_name}' was removed during the run; "
+                                     f"nothing written")
+            return {"CANCELLED"}
         if not job.done:
             self._show(context)
             return {"PASS_THROUGH"}

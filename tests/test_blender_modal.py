@@ -84,13 +84,15 @@ def test_right_click_cancels_too(blank, addon):
     assert snapshot(obj) == before
 
 
-def test_object_removed_during_the_run_gets_no_write(blank, addon):
+def test_object_removed_during_the_run_ends_the_worker_and_writes_nothing(blank, addon):
     bpy = blank
-    obj = cloud_object(bpy, "Doomed", shapes.cube(24)[0])
+    obj = cloud_object(bpy, "Doomed", shapes.cube(60)[0])
     run, reports = _start(addon, bpy)
     bpy.data.objects.remove(obj)
+    t0 = time.monotonic()
     status, _ = _drive(bpy, run)
     assert status == {"CANCELLED"} and "removed during the run" in reports.text()
+    assert run.job.cancelled and time.monotonic() - t0 < 1.0  # not run to its end
 
 
 def test_points_changed_during_the_run_are_not_overwritten(blank, addon):
