@@ -137,6 +137,7 @@ def test_cli_reads_every_input_format_and_writes_every_output(tmp_path, cube):
     ("empty.xyz", "", "no points"),
     ("words.xyz", "a b c\n" * 30, "not a number"),
     ("ragged.xyz", "1 2 3\n4 5\n" * 20, "ragged"),
+    ("one.xyz", "1 2 3\n", "needs at least"),
     ("few.xyz", "1 2 3\n4 5 6\n7 8 9\n", "needs at least"),
     ("nan.xyz", "".join(f"{i} 0 nan\n" for i in range(30)), "non-finite"),
     ("faces.obj", "f 1 2 3\n", "no vertex"),
