@@ -82,7 +82,14 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         # its start k and is scaled with it, or refinement would never stop
         # on a true line once k is small (at k = 8 a line alone is 40 %).
         threshold = params.candidate_share * np.sqrt(ks[0] / k_c)
-        dense = c[share >= threshold]
+        is_dense = share >= threshold
+        if params.max_band_width > 0 and is_dense.any():
+            # A dense neighbourhood whose candidates already form a thin
+            # line is the sparse set §4.2 asks for: it is refined no further.
+            d = c[is_dense]
+            width = _band_width(cache.points, cand, nbr, d, ks[level[d]])
+            is_dense[is_dense] = width > params.max_band_width * cache.spacing[d]
+        dense = c[is_dense]
         if not dense.size:
             break
         level[dense] += 1
@@ -109,6 +116,23 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         support = _candidate_neighbours(cand, nbr, c, ks[accepted[c]])
         cand[c[support < params.min_candidate_neighbours]] = False
     return cand, accepted
+
+
+def _band_width(points: np.ndarray, cand: np.ndarray, nbr: np.ndarray, c: np.ndarray,
+                k_c: np.ndarray) -> np.ndarray:
+    """(M,) how wide each point c's candidate set is across its line: the
+    square root of the middle principal variance of the positions of c and
+    of its candidate neighbours among its k_c nearest. One row of samples
+    gives about 0 (plus the positions' noise), a band w samples wide about
+    w/sqrt(12) spacings, and a blob or a corner's branches more."""
+    nb = nbr[c]
+    w = np.concatenate([np.ones((len(c), 1)), (cand[nb] & _within(nbr, k_c))], axis=1)
+    pos = np.concatenate([points[c][:, None, :], points[nb]], axis=1)       # (M, K+1, 3)
+    count = w.sum(axis=1)
+    mean = np.einsum("mk,mkd->md", w, pos) / count[:, None]
+    centred = pos - mean[:, None, :]
+    cov = np.einsum("mk,mki,mkj->mij", w, centred, centred) / count[:, None, None]
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, 1], 0.0))
 
 
 def _within(nbr: np.ndarray, k_c: np.ndarray) -> np.ndarray:

@@ -34,6 +34,17 @@ class Parameters:
     #: since a feature line's own share of a neighbourhood grows that way
     #: (core/adaptive.py).
     candidate_share: float = 0.30
+    #: ... unless the candidates there already form one row of samples: their
+    #: spread across their principal direction (the square root of the middle
+    #: principal variance of the positions of the point and its candidate
+    #: neighbours) is at most this many local sample spacings. Our addition:
+    #: §4.3 refines to thin a band of candidates to "a relatively sparse set
+    #: of points lying on the sharp feature" (§4.2); a single row (spread
+    #: about 0; a band w samples wide gives w/sqrt(12)) is that set already,
+    #: and refining it further with a larger σ only erases weak creases. 0.3
+    #: stops at one row and still thins two rows (spread 0.5), which Table 2's
+    #: noisy cube needs to keep its detections on the edge. 0 turns it off.
+    max_band_width: float = 0.3
     #: Each refinement step raises σ by this factor ("raise σ by 10 %").
     sigma_growth: float = 1.10
     #: ... and lowers k by this many neighbours ("reduce the neighborhood size k by one").
