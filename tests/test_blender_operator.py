@@ -18,6 +18,17 @@ def cube_cloud():
     return points, truth
 
 
+def _place_in_world(bpy, obj, points):
+    """Set obj's vertices so that its world positions are ``points``; returns
+    the local coordinates that takes, through obj's (and its parents') matrix."""
+    bpy.context.view_layer.update()
+    m = np.array(obj.matrix_world)
+    local = (points - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
+    obj.data.vertices.foreach_set("co", local.astype(np.float32).ravel())
+    obj.data.update()
+    return local
+
+
 def _results(obj):
     data = obj.data
     return (attribute(data, "sharp_feature", bool), attribute(data, "sharp_kind", np.int32),
@@ -57,11 +68,7 @@ def test_non_uniform_object_scale_is_honoured(blank):
     obj.scale = (1.0, 3.0, 0.5)
     obj.rotation_euler = (0.3, 0.2, 0.1)
     obj.location = (5, -2, 1)
-    bpy.context.view_layer.update()
-    m = np.array(obj.matrix_world)
-    local = (points - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
-    obj.data.vertices.foreach_set("co", local.astype(np.float32).ravel())
-    obj.data.update()
+    local = _place_in_world(bpy, obj, points)
     assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
     feature, kind, _ = _results(obj)
     assert (feature == truth).all()
@@ -334,11 +341,7 @@ def test_parent_with_non_uniform_scale_is_honoured(blank):
     parent.rotation_euler = (0.0, 0.4, 0.0)
     obj = cloud_object(bpy, "Child", points)
     obj.parent = parent
-    bpy.context.view_layer.update()
-    m = np.array(obj.matrix_world)
-    local = (points - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
-    obj.data.vertices.foreach_set("co", local.astype(np.float32).ravel())
-    obj.data.update()
+    local = _place_in_world(bpy, obj, points)
     assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
     assert (_results(obj)[0] == truth).all()
 
