@@ -51,14 +51,15 @@ def _tag_redraw(context) -> None:
 
 
 class Prepared:
-    """A run's input, read and checked on the main thread."""
+    """A run's input, read and checked on the main thread: the world
+    positions, and the fingerprint of the local ones they came from."""
 
-    def __init__(self, obj, points, params, options):
+    def __init__(self, obj, points, params, options, fingerprint):
         self.obj_name = obj.name
         self.points = points
         self.params = params
         self.options = options
-        self.fingerprint = object_data.fingerprint(obj)
+        self.fingerprint = fingerprint
 
 
 def targets(context) -> list:
@@ -108,24 +109,34 @@ def prepare(context, props, obj=...):
     reason = object_data.refusal(obj, params.k)
     if reason:
         return None, reason
-    points = object_data.world_positions(obj)
+    local = object_data.local_positions(obj)
+    points = object_data.world_positions(obj, local)
     reason = object_data.non_finite_refusal(obj, points)
     if reason:
         return None, reason
     options = {"select": bool(props.select), "mark_edges": props.mark_edges}
-    return Prepared(obj, points, params, options), None
+    return Prepared(obj, points, params, options, object_data.fingerprint(obj, local)), None
 
 
-def finish(context, prepared: Prepared, result, spacing: float, report) -> set:
-    """Write a finished run's results (main thread). Returns the operator's status."""
+def unchanged_target(prepared: Prepared, report):
+    """The run's object if it still exists with the points the run saw, else
+    None (after saying why): a finished run writes to nothing else."""
     obj = bpy.data.objects.get(prepared.obj_name)
     if obj is None:
         report({"WARNING"}, f"'{prepared.obj_name}' was removed during the run; nothing written")
-        return {"CANCELLED"}
+        return None
     if obj.mode == "EDIT":
         obj.update_from_editmode()
     if object_data.fingerprint(obj) != prepared.fingerprint:
         report({"WARNING"}, f"'{obj.name}' changed during the run; nothing written (run again)")
+        return None
+    return obj
+
+
+def finish(context, prepared: Prepared, result, spacing: float, report) -> set:
+    """Write a finished run's results (main thread). Returns the operator's status."""
+    obj = unchanged_target(prepared, report)
+    if obj is None:
         return {"CANCELLED"}
     p = prepared.params
     parameters = {"method": p.method, "k": p.k, "sigma": p.sigma}

@@ -64,27 +64,14 @@ def prepare_lines(context, props):
     obj = context.active_object
     if obj is not None and obj.data is not None and line_objects.SUMMARY in obj.data:
         return None, f"'{obj.name}' holds feature lines already: select the cloud it came from"
-    # Detection's own checks (scipy, a run in progress, the object, its points).
-    settings = getattr(context.scene, "sharp_features", None)
-    prepared, reason = detect.prepare(context, settings if settings is not None else _Defaults())
+    # Detection's own checks (scipy, a run in progress, the object, its points),
+    # with the panel's detection parameters.
+    prepared, reason = detect.prepare(context, context.scene.sharp_features)
     if prepared is None:
         return None, reason
     prepared.options = {"select": False, "mark_edges": "NONE"}
     stored = None if props.redetect else _stored_results(obj)
     return (prepared, LinesInput(line_params, props.output, float(props.bevel), stored)), None
-
-
-class _Defaults:
-    """The detector's defaults, shaped like the scene settings (no scene settings)."""
-
-    def __init__(self):
-        from ..core.parameters import Parameters
-        d = Parameters()
-        self.method, self.k, self.sigma = d.method.upper(), d.k, d.sigma
-        self.sigma_max, self.k_min, self.max_iterations = d.sigma_max, d.k_min, d.max_iterations
-        self.candidate_share, self.max_clusters = d.candidate_share, d.max_clusters
-        self.flatness_deg = d.flatness_deg
-        self.select, self.mark_edges = False, "NONE"
 
 
 def run_lines(points, work, progress=None, cancel=None):
@@ -126,12 +113,10 @@ def finish_lines(context, prepared, lines_input, job_result, report) -> set:
         status = detect.finish(context, prepared, result, spacing, report)
         if status != {"FINISHED"}:
             return status
-    source = bpy.data.objects.get(prepared.obj_name)
+    # detect.finish has checked the object when it wrote the detection.
+    source = bpy.data.objects.get(prepared.obj_name) if result is not None \
+        else detect.unchanged_target(prepared, report)
     if source is None:
-        report({"WARNING"}, f"'{prepared.obj_name}' was removed during the run; nothing written")
-        return {"CANCELLED"}
-    if result is None and object_data.fingerprint(source) != prepared.fingerprint:
-        report({"WARNING"}, f"'{source.name}' changed during the run; nothing written (run again)")
         return {"CANCELLED"}
     lengths = lines.lengths()
     summary = {"lines": len(lines.lines), "closed": int(lines.closed.sum()),

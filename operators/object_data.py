@@ -75,18 +75,19 @@ def local_positions(obj) -> np.ndarray:
     return flat.reshape(n, 3).astype(np.float64)
 
 
-def world_positions(obj) -> np.ndarray:
+def world_positions(obj, local: np.ndarray | None = None) -> np.ndarray:
     """(N, 3) float64 positions through the object's world matrix (so a
-    non-uniform object scale is honoured)."""
-    local = local_positions(obj)
+    non-uniform object scale is honoured); from ``local`` when given."""
+    local = local_positions(obj) if local is None else local
     m = np.array(obj.matrix_world, dtype=np.float64)
     with np.errstate(invalid="ignore", over="ignore"):  # non-finite input is refused after
         return local @ m[:3, :3].T + m[:3, 3]
 
 
-def fingerprint(obj) -> tuple:
-    """Changes when the points change (count or positions)."""
-    local = local_positions(obj)
+def fingerprint(obj, local: np.ndarray | None = None) -> tuple:
+    """Changes when the points change (count or positions); from ``local``
+    (the object's local positions) when given."""
+    local = local_positions(obj) if local is None else local
     return len(local), hash(local.tobytes())
 
 
