@@ -144,19 +144,25 @@ DUPLICATE_ANGLE = 1e-9
 COSINE_SLACK = 1e-12
 
 
-def threshold_components(rep, owner, slot, first, groups, sigma, tick=None) -> np.ndarray:
+def threshold_components(rep, owner, slot, first, groups, sigma,
+                         tick=None) -> tuple[np.ndarray, np.ndarray]:
     """(U,) component id of each item: connected components, per point, of
-    the graph whose edges join items within σ (single linkage cut at σ)."""
+    the graph whose edges join items within σ (single linkage cut at σ); and
+    per component id whether it is a clique of that graph.
+
+    Items are sorted by owner point: those of points [a, b) are the slice
+    first[a]:first[b] (``first`` has the start of each point)."""
     B = len(groups)
     G = max(int(groups.max()) if B else 0, 1)
     step = max(1, BLOCK_BYTES // (8 * G * G))
     limit = np.cos(np.minimum(sigma, np.pi / 2)) - COSINE_SLACK
+    U = len(rep)
     pieces = []
     for start in range(0, B, step):
         if tick is not None:
             tick()
         stop = min(start + step, B)
-        mine = (owner >= start) & (owner < stop)
+        mine = slice(first[start], first[stop] if stop < B else U)
         padded = np.zeros((stop - start, G, 3))
         padded[owner[mine] - start, slot[mine]] = rep[mine]
         cos = np.abs(np.matmul(padded, padded.transpose(0, 2, 1)))
@@ -168,7 +174,6 @@ def threshold_components(rep, owner, slot, first, groups, sigma, tick=None) -> n
         pieces.append((first[pb + start] + pi, first[pb + start] + pj))
     ia = np.concatenate([p[0] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
     ja = np.concatenate([p[1] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
-    U = len(rep)
     graph = coo_matrix((np.ones(len(ia), dtype=np.int8), (ia, ja)), shape=(U, U)).tocsr()
     _, component = connected_components(graph, directed=False)
     # A component whose every pair is within σ (a clique of the graph) is one
@@ -210,7 +215,6 @@ def _cluster_components(component, clique, rep, owner, slot, counts, sigma, labe
             stop += 1
         chunk = big[at:stop]
         m = int(sizes[chunk].max())
-        k = len(chunk)
         local = np.arange(m)
         take = local[None, :] < sizes[chunk][:, None]                     # (k, m)
         members = np.where(take, starts[chunk][:, None] + local[None, :], 0)

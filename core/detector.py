@@ -135,15 +135,17 @@ def detect(points, params: Parameters = Parameters(),
     spacing = local_spacing(frame, neighbours)
     heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)[params.k]
+    known = {1: heavy}  # ν(k) of the plain kNN on these points: stride 1
     if heavy > np.radians(params.heavy_noise_deg):
         # Noise this heavy hides every face from the triangles' normals; one
         # projection onto the local planes restores enough of them.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
         tree = cKDTree(frame)
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+        known = None  # new points: measure again
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
                               params.noise_quantile, np.radians(params.noise_target_deg),
-                              tick=prog.tick)
+                              tick=prog.tick, known=known)
     if stride > 1:
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
     nominal = params.levels()

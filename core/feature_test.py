@@ -88,7 +88,7 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
         for block in blocks:
             run(block)
     kind[~feat] = KIND_NONE
-    return TestResult(feat, kind, angle, flat)
+    return out
 
 
 def worker_count() -> int:

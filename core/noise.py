@@ -82,9 +82,12 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
 
 
 def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
-                  quantile: float, target: float, tick=None) -> tuple[int, float]:
+                  quantile: float, target: float, tick=None,
+                  known: dict[int, float] | None = None) -> tuple[int, float]:
     """The smallest neighbourhood stride whose noise floor ν(k) is at most
     ``target`` radians (or the quietest one tried), and that floor.
+    known: ν(k) already measured for some strides on these points (stride 1
+    is the plain kNN, which :func:`noise_floor` gives), not measured again.
 
     A clean or mildly noisy cloud keeps stride 1, the paper's k nearest
     neighbours. A very noisy one gets its k neighbours spread over a wider
@@ -98,8 +101,11 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
             break
         if tick is not None:
             tick()
-        rows = strided_neighbours(tree, points[sample], sample, k, stride)
-        nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample, tick=tick)[k]
+        if known is not None and stride in known:
+            nu = known[stride]
+        else:
+            rows = strided_neighbours(tree, points[sample], sample, k, stride)
+            nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample, tick=tick)[k]
         if nu < best[1]:
             best = (stride, nu)
         if nu <= target:
