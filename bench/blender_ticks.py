@@ -15,7 +15,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from types import SimpleNamespace
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESOURCES = tempfile.mkdtemp(prefix="sharp-features-ticks-")
@@ -25,6 +24,8 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(REPO, "bench"))
+sys.path.insert(0, os.path.join(REPO, "tests"))
+from blender_scenes import cloud_object, detector_props, event  # noqa: E402
 from speed import cloud  # noqa: E402
 
 ADDON = "bl_ext.user_default.sharp_features"
@@ -41,30 +42,16 @@ def install():
     return sys.modules[ADDON]
 
 
-def props():
-    from core.parameters import Parameters
-    d = Parameters()
-    return SimpleNamespace(method="ADAPTIVE", k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
-                           k_min=d.k_min, max_iterations=d.max_iterations,
-                           candidate_share=d.candidate_share, max_clusters=d.max_clusters,
-                           flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
-
-
 def main() -> int:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
     addon = install()
     detect = addon.operators.detect
     bpy.ops.wm.read_homefile(use_empty=True)
     points = cloud(n)
-    mesh = bpy.data.meshes.new("Scan")
-    mesh.vertices.add(len(points))
-    mesh.vertices.foreach_set("co", points.astype(np.float32).ravel())
-    obj = bpy.data.objects.new("Scan", mesh)
-    bpy.context.scene.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
+    cloud_object(bpy, "Scan", points)
     reports = []
     t0 = time.perf_counter()
-    prepared, reason = detect.prepare(bpy.context, props())
+    prepared, reason = detect.prepare(bpy.context, detector_props())
     prepare_s = time.perf_counter() - t0
     run = detect.ModalRun(prepared, lambda kinds, text: reports.append(text))
     run.start(bpy.context)
@@ -73,7 +60,7 @@ def main() -> int:
     while status == {"PASS_THROUGH"}:
         time.sleep(0.1)
         a = time.perf_counter()
-        status = run.handle(bpy.context, SimpleNamespace(type="TIMER", value="NOTHING"))
+        status = run.handle(bpy.context, event("TIMER"))
         b = time.perf_counter()
         ticks.append(b)
         handle_s.append(b - a)
@@ -87,11 +74,11 @@ def main() -> int:
           f"(last tick, which writes the results: {handle_s[-1]:.2f} s)")
     print(f"progress: {len(set(np.round(fractions, 3)))} distinct values; largest step "
           f"{100 * steps.max():.1f} %")
-    run2 = detect.ModalRun(detect.prepare(bpy.context, props())[0], lambda kinds, text: None)
+    run2 = detect.ModalRun(detect.prepare(bpy.context, detector_props())[0], lambda kinds, text: None)
     run2.start(bpy.context)
     time.sleep(1.0)
     t = time.perf_counter()
-    run2.handle(bpy.context, SimpleNamespace(type="ESC", value="PRESS"))
+    run2.handle(bpy.context, event("ESC", "PRESS"))
     stopped = time.perf_counter() - t
     print(f"Esc after 1 s: worker ended in {stopped:.3f} s (done: {run2.job.done})")
     print(reports[-1] if reports else "")

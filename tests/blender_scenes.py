@@ -1,5 +1,7 @@
 """Small scenes for the Blender tests, built through bpy, and helpers to
-drive the modal runs with plain event objects."""
+drive the modal runs with plain event objects. bench/blender_ticks.py and
+tools/matrix_check.py use them too, so they need only numpy and core's
+scipy-free modules besides the bpy passed in."""
 
 import time
 from types import SimpleNamespace
@@ -26,6 +28,19 @@ def cloud_object(bpy, name: str, points: np.ndarray, active: bool = True):
     mesh.vertices.foreach_set("co", np.asarray(points, dtype=np.float32).ravel())
     mesh.update()
     return link_object(bpy, name, mesh, active=active)
+
+
+def detector_props(**overrides):
+    """The detect operator's properties at the core's defaults, as a plain
+    namespace (for operators.detect.prepare and friends)."""
+    from core.parameters import Parameters
+    d = Parameters()
+    values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
+                  k_min=d.k_min, max_iterations=d.max_iterations,
+                  candidate_share=d.candidate_share, max_clusters=d.max_clusters,
+                  flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
+    values.update(overrides)
+    return SimpleNamespace(**values)
 
 
 def subdivided_cube(bpy, cuts: int = 11):

@@ -5,33 +5,21 @@ import os
 import subprocess
 import sys
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from core import shapes
-from core.parameters import Parameters
 
-from blender_scenes import (ADDON_MODULE, Reports, attribute, cloud_object, drive as _drive,
-                            event as _event, snapshot, subdivided_cube)
+from blender_scenes import (ADDON_MODULE, Reports, attribute, cloud_object, detector_props,
+                            drive as _drive, event as _event, snapshot, subdivided_cube)
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 
-def _props(**overrides):
-    d = Parameters()
-    values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
-                  k_min=d.k_min, max_iterations=d.max_iterations,
-                  candidate_share=d.candidate_share, max_clusters=d.max_clusters,
-                  flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
-    values.update(overrides)
-    return SimpleNamespace(**values)
-
-
 def _start(addon, bpy, **overrides):
     detect = addon.operators.detect
-    prepared, reason = detect.prepare(bpy.context, _props(**overrides))
+    prepared, reason = detect.prepare(bpy.context, detector_props(**overrides))
     assert reason is None
     reports = Reports()
     run = detect.ModalRun(prepared, reports)
@@ -304,7 +292,7 @@ def test_modal_batch_runs_the_selected_objects_in_turn_and_esc_keeps_the_done_on
     for obj in objs:
         obj.select_set(True)
     bpy.context.view_layer.objects.active = objs[0]
-    ready, skipped, reason = detect.prepare_all(bpy.context, _props())
+    ready, skipped, reason = detect.prepare_all(bpy.context, detector_props())
     assert reason is None and not skipped and [p.obj_name for p in ready] == ["A", "B", "C"]
     batch = detect.BatchRun(ready, Reports())
     batch.start(bpy.context)
@@ -318,7 +306,7 @@ def test_modal_batch_runs_the_selected_objects_in_turn_and_esc_keeps_the_done_on
         bpy.ops.object.clear_sharp_features()
     bpy.context.view_layer.objects.active = objs[0]
     before = [snapshot(o) for o in objs[1:]]
-    batch = detect.BatchRun(detect.prepare_all(bpy.context, _props())[0], Reports())
+    batch = detect.BatchRun(detect.prepare_all(bpy.context, detector_props())[0], Reports())
     batch.start(bpy.context)
     while batch.current.prepared.obj_name == "A":
         assert batch.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}

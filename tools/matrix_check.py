@@ -7,7 +7,8 @@ no scipy of its own, so that the zip's bundled wheel is the only scipy there:
 
 Prints one JSON line: blender, python, numpy, scipy (as imported inside
 Blender), the scipy path, the checks that failed, and seconds. Exit code 0
-when every check passed. Self-contained: it imports nothing from the repo.
+when every check passed. Of the repo it imports only the test scenes
+(tests/blender_scenes.py) and core.shapes, neither of which needs scipy.
 """
 
 import json
@@ -20,28 +21,14 @@ import traceback
 RESOURCES = tempfile.mkdtemp(prefix="sharp-features-matrix-")
 os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
 
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[:0] = [REPO, os.path.join(REPO, "tests")]
+
 import bpy  # noqa: E402
-import bmesh  # noqa: E402
 import numpy as np  # noqa: E402
 
-ADDON = "bl_ext.user_default.sharp_features"
-
-
-def grid_cube(n: int = 24):
-    """The faces of a cube [-0.5, 0.5]^3 sampled on an n x n grid: the truth
-    is the samples on its 12 edges."""
-    t = np.linspace(-0.5, 0.5, n)
-    g = np.stack(np.meshgrid(t, t, t, indexing="ij"), axis=-1).reshape(-1, 3)
-    on_face = (np.isclose(np.abs(g), 0.5)).sum(axis=1)
-    pts = g[on_face >= 1]
-    return pts, (np.isclose(np.abs(pts), 0.5)).sum(axis=1) >= 2
-
-
-def values(data, name, dtype):
-    attr = data.attributes[name]
-    out = np.zeros(len(attr.data), dtype=dtype)
-    attr.data.foreach_get("value", out)
-    return out
+from blender_scenes import ADDON_MODULE as ADDON, attribute, cloud_object, subdivided_cube  # noqa: E402
+from core import shapes  # noqa: E402
 
 
 def check(failures: list, ok: bool, what: str) -> None:
@@ -63,16 +50,12 @@ def run(zip_path: str) -> dict:
     import scipy.spatial  # noqa: F401  (the compiled part the detector uses)
 
     bpy.ops.wm.read_homefile(use_empty=True)
-    points, truth = grid_cube()
-    mesh = bpy.data.meshes.new("Cloud")
-    mesh.vertices.add(len(points))
-    mesh.vertices.foreach_set("co", points.astype(np.float32).ravel())
-    cloud = bpy.data.objects.new("Cloud", mesh)
-    bpy.context.scene.collection.objects.link(cloud)
-    bpy.context.view_layer.objects.active = cloud
+    points, truth = shapes.cube(23)  # 24 samples along each edge
+    cloud = cloud_object(bpy, "Cloud", points)
+    mesh = cloud.data
     check(failures, bpy.ops.object.detect_sharp_features() == {"FINISHED"}, "cloud run")
-    feature = values(mesh, "sharp_feature", bool)
-    kind = values(mesh, "sharp_kind", np.int32)
+    feature = attribute(mesh, "sharp_feature", bool)
+    kind = attribute(mesh, "sharp_kind", np.int32)
     check(failures, (feature == truth).all(), "cloud features are the cube's edges")
     check(failures, (kind == 2).sum() == 8, "8 corners")
     group = cloud.vertex_groups.get("SharpFeatures")
@@ -96,25 +79,18 @@ def run(zip_path: str) -> dict:
     check(failures, bpy.ops.object.detect_sharp_features() == {"FINISHED"}, "rerun")
     check(failures, [g.name for g in cloud.vertex_groups] == ["SharpFeatures"], "rerun replaces")
 
-    grid = bpy.data.meshes.new("Grid Cube")
-    bm = bmesh.new()
-    bmesh.ops.create_cube(bm, size=2.0)
-    bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=11, use_grid_fill=True)
-    bm.to_mesh(grid)
-    bm.free()
-    cube = bpy.data.objects.new("Grid Cube", grid)
-    bpy.context.scene.collection.objects.link(cube)
-    bpy.context.view_layer.objects.active = cube
+    cube = subdivided_cube(bpy, cuts=11)
+    grid = cube.data
     for mode in ("SHARP", "FREESTYLE"):
         check(failures, bpy.ops.object.detect_sharp_features(mark_edges=mode) == {"FINISHED"},
               f"mesh run {mode}")
         check(failures, grid["sharp_features_summary"]["marked_edges"] == 144,
               f"{mode}: the 12 x 12 cube edge segments marked")
-    check(failures, values(grid, "sharp_edge", bool).sum() == 144, "sharp_edge attribute")
+    check(failures, attribute(grid, "sharp_edge", bool).sum() == 144, "sharp_edge attribute")
     if "use_freestyle_mark" in bpy.types.MeshEdge.bl_rna.properties:
         marked = sum(e.use_freestyle_mark for e in grid.edges)
     else:
-        marked = values(grid, "freestyle_edge", bool).sum()
+        marked = attribute(grid, "freestyle_edge", bool).sum()
     check(failures, marked == 144, "Freestyle marks where this Blender keeps them")
     check(failures, bpy.ops.object.sharp_features_display() == {"FINISHED"}, "display on")
     check(failures, bpy.ops.object.clear_sharp_features() == {"FINISHED"}, "clear")
