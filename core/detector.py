@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -189,17 +190,20 @@ def detect(points, params: Parameters = Parameters(),
                         tick=prog.tick) >= params.exact_cloud_share
     nominal = params.levels()
     if exact:
-        # No noise to measure: the paper's thresholds hold as they are.
+        # No noise to measure: the paper's thresholds hold as they are, and
+        # a small cluster of lines is a narrow face, not scattered noise.
         floor = {k: 0.0 for k, _ in nominal}
+        tests = dataclasses.replace(params, min_cluster_relative=params.min_cluster_relative_exact)
     else:
         frame, neighbours, floor = _noise_floors(frame, tree, neighbours, nominal, params, prog)
+        tests = params
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
-    cache = LevelCache(frame, neighbours, spacing, levels, params, prog)
+    cache = LevelCache(frame, neighbours, spacing, levels, tests, prog)
     everyone = np.arange(n)
     first = test_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
-                        params, prog, flatness=flatness)
+                        tests, prog, flatness=flatness)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)

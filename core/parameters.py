@@ -79,6 +79,17 @@ class Parameters:
     #: Fig. 3), so a cluster far smaller than the largest face is noise, such
     #: as the smeared lines of a face seen from one sample off it.
     min_cluster_relative: float = 0.3
+    #: ... and on an exact cloud (see ``exact_line_deg``) this share instead.
+    #: Without noise a small cluster is more often a narrow face that few
+    #: neighbours sample (a bead, a chamfer, a strip between two creases).
+    #: Measured, everything else at the defaults, for 0.3 / 0.25 / 0.15:
+    #: PCEDNet ABC mean MCC 0.790 / 0.793 / 0.798; NH-Rep 00007974_5's lines
+    #: cover 0.670 / 0.674 / 0.740 of its sharp vertices, at precision
+    #: 0.896 / 0.911 / 0.905. Below 0.25 the lines fragment: a Poisson-sampled
+    #: box gives 22 / 21 / 29 lines for its 12 edges, the demo part 31 / 29 /
+    #: 39. Noisy clouds keep 0.3: at 0.15 the noisy ABC mean falls from 0.332
+    #: to 0.319.
+    min_cluster_relative_exact: float = 0.25
     #: A cluster is a face only when its neighbours spread in two directions:
     #: the second principal variance of their positions at least this share of
     #: the first. Our addition: it rejects the plane through p and one row of
@@ -167,6 +178,8 @@ class Parameters:
             raise ValueError(f"max_clusters must be a whole number >= 2, not {self.max_clusters}")
         if not (0.0 < self.flatness_deg < 90.0):
             raise ValueError(f"flatness_deg must be in (0, 90), not {self.flatness_deg}")
+        if not (0.0 <= self.min_cluster_relative <= 1.0 and 0.0 <= self.min_cluster_relative_exact <= 1.0):
+            raise ValueError("min_cluster_relative and min_cluster_relative_exact must be in [0, 1]")
         if not (0.0 <= self.min_cluster_share < 0.5):
             raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (0.0 <= self.min_triangle_sine < 1.0):

@@ -216,7 +216,7 @@ def test_nhrep_model_lines_against_its_sharp_curves():
     recall = found.sum() / truth.sum()
     _report("nhrep 00007974_5", fl, cov_all, prec, true_curves,
             f"; detector recall {recall:.3f}; coverage of the found ones {cov_found:.3f}")
-    assert prec >= 0.88 and cov_found >= 0.95 and cov_all >= 0.65 and recall >= 0.44
+    assert prec >= 0.90 and cov_found >= 0.95 and cov_all >= 0.65 and recall >= 0.44
     assert len(fl.lines) <= 2 * true_curves
 
 

@@ -151,6 +151,8 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(sigma=0).validated()
     with pytest.raises(ValueError, match="k_min"):
         Parameters(k=6).validated()
+    with pytest.raises(ValueError, match="min_cluster_relative"):
+        Parameters(min_cluster_relative_exact=1.5).validated()
     # The adaptive bounds do not apply to the global method.
     assert Parameters(method="global", k=6, sigma=1.3).validated().k == 6
 
@@ -173,3 +175,20 @@ def test_exact_clouds_are_told_from_noisy_ones():
     assert share(shapes.sphere_patch(3000)[0]) < 0.1       # exact, but curved: no tie
     # float32 coordinates, as in PLY files, are still exact
     assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.9
+
+
+def test_exact_clouds_take_their_own_cluster_share():
+    """An exact cloud's clusters are judged by min_cluster_relative_exact,
+    a noisy cloud's by min_cluster_relative: setting the other one to 1 (no
+    cluster but the largest would count) changes nothing."""
+    exact, _ = shapes.cube_with_hole()
+    noisy = shapes.jitter(exact, 0.4, seed=0)
+    found = {}
+    for name, points, other in (("exact", exact, "min_cluster_relative"),
+                                ("noisy", noisy, "min_cluster_relative_exact")):
+        found[name] = detect(points).is_feature
+        assert found[name].sum() > 500
+        assert np.array_equal(detect(points, Parameters(**{other: 1.0})).is_feature, found[name])
+    # ... while its own share does act on it
+    strict = detect(exact, Parameters(min_cluster_relative_exact=1.0)).is_feature
+    assert strict.sum() < found["exact"].sum()
