@@ -51,6 +51,10 @@ def main() -> int:
              shapes.distance_to_cube_with_hole_features, 14)
     points, truth, _ = shapes.planes()
     _row("planes 45° to 140°", points, points[truth], points[truth], 1)
+    for seed in (0, 1, 2):
+        points, truth = shapes.random_box(20000, seed=seed)
+        _row(f"box, 20,000 uniform random samples (seed {seed})", points, points[truth],
+             shapes.distance_to_box_edges, 12)
     objs = glob.glob(os.path.join(DATA, "abc_nef", "*_trimesh_*.obj"))
     ymls = glob.glob(os.path.join(DATA, "abc_nef", "*_features_*.yml"))
     if objs and ymls:

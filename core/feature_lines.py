@@ -22,10 +22,14 @@ of the cloud's sample spacing h (so every default is scale-free):
 6. **Junctions.** Chains shorter than ``junction_length`` h between two
    junctions (one corner smeared over several nodes) are contracted into one
    node, so a corner is the shared end of the lines meeting there.
-7. **Lines.** The graph is cut at every node of degree other than 2, at
-   corner nodes and where a chain turns by more than ``split_angle_deg``;
-   each piece is a polyline, closed when it is a cycle. Pieces shorter than
-   ``min_length`` h that touch nothing are dropped.
+7. **Lines.** The graph is cut at every node of degree other than 2 and
+   where a chain turns by more than ``split_angle_deg``; each piece is a
+   polyline, closed when it is a cycle. Pieces shorter than ``min_length`` h
+   that touch nothing are dropped. A corner node that two branches pass
+   through straight is not cut: on irregular samples the detector marks
+   stray corner points along edges (a uniformly sampled box: 14 to 18
+   corner nodes for its 8 corners), and cutting there broke one edge into
+   several lines.
 8. **Smoothing.** ``smooth_iterations`` steps of Laplacian smoothing with
    fixed ends; no vertex moves further than ``smooth_tolerance`` h from its
    node, so the lines stay on the feature (the node is the mean of feature
@@ -138,7 +142,7 @@ def feature_lines(points, is_feature, kind, params: LineParameters = LineParamet
     nodes, node_corner, edges = _contract_junctions(nodes, node_corner, edges,
                                                     params.junction_length * h)
     prog.stage(0.8, 1.0)
-    chains = _chains(len(nodes), edges, node_corner)
+    chains = _chains(len(nodes), edges)
     chains = _split_turns(chains, nodes, np.radians(params.split_angle_deg),
                           params.turn_span * h)
     chains = _drop_short(chains, nodes, params.min_length * h)

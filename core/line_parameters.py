@@ -29,8 +29,16 @@ class LineParameters:
     link_radius: float = 2.5
     #: Free branches shorter than this are cut off (step 4).
     spur_length: float = 4.0
-    #: Free ends are bridged across gaps up to this long (step 5) ...
-    gap: float = 6.0
+    #: Free ends are bridged across gaps up to this long (step 5) ... On
+    #: irregular samples the detections along a clean edge leave gaps of up
+    #: to 10 to 15 h (measured on uniformly sampled boxes), since few samples
+    #: lie on the edge itself. With 10 h instead of 6 h (and no cut at stray
+    #: corners, step 7), such a box's 12 edges give 19 to 22 lines instead of
+    #: 27 to 32, and the ABC-NEF part 35 instead of 41 for its 32 curves; the
+    #: tangent test below keeps the bridges on the feature (line precision
+    #: unchanged within 0.01 on bench/lines_report.py, except NH-Rep at k = 12:
+    #: 0.947 to 0.896).
+    gap: float = 10.0
     #: ... when the gap lies within this angle (degrees) of the end's tangent.
     gap_angle_deg: float = 35.0
     #: Chains shorter than this between two junctions are contracted (step 6).

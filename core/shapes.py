@@ -10,6 +10,7 @@ the model's bounding radius.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def cube(n: int = 42, size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -124,6 +125,40 @@ def distance_to_cube_with_hole_features(points: np.ndarray, size: float = 12.0,
     for z in (-h, h):
         best = np.minimum(best, np.hypot(rho - radius, p[:, 2] - z))
     return best
+
+
+def random_box(n: int = 20000, size: tuple = (4.0, 3.0, 1.2), seed: int = 0):
+    """A box surface sampled uniformly at random (n points, by face area):
+    the irregular sampling of a scan, where few samples lie on an edge, unlike
+    the paper's grids. Returns (points, truth), truth marking the samples
+    within half the median nearest-neighbour spacing of one of the 12 edges;
+    :func:`distance_to_box_edges` gives the exact distance."""
+    rng = np.random.default_rng(seed)
+    a, b, c = size
+    faces = [((0, 1), 2, 0.0), ((0, 1), 2, c), ((0, 2), 1, 0.0), ((0, 2), 1, b),
+             ((1, 2), 0, 0.0), ((1, 2), 0, a)]
+    areas = np.array([size[u] * size[v] for (u, v), _, _ in faces])
+    counts = rng.multinomial(n, areas / areas.sum())
+    out = []
+    for ((u, v), w, value), m in zip(faces, counts):
+        pts = np.empty((m, 3))
+        pts[:, u] = rng.random(m) * size[u]
+        pts[:, v] = rng.random(m) * size[v]
+        pts[:, w] = value
+        out.append(pts)
+    points = np.concatenate(out)
+    spacing = float(np.median(cKDTree(points).query(points, 2)[0][:, 1]))
+    return points, distance_to_box_edges(points, size) < 0.5 * spacing
+
+
+def distance_to_box_edges(points: np.ndarray, size: tuple = (4.0, 3.0, 1.2)) -> np.ndarray:
+    """(N,) distance of each point on the surface of :func:`random_box` to the
+    nearest of its 12 edges: the second smallest of its distances to the
+    six face planes (exact on the surface)."""
+    p = np.asarray(points, dtype=np.float64)
+    s = np.asarray(size, dtype=np.float64)
+    to_face = np.minimum(np.abs(p), np.abs(p - s))
+    return np.sort(to_face, axis=1)[:, 1]
 
 
 def sphere_patch(n: int = 2000, radius: float = 1.0, cap_deg: float = 60.0, seed: int = 0):

@@ -81,6 +81,21 @@ def test_planes_45_to_140_degrees_give_one_line():
     assert precision(fl.polylines(), points[truth], TOL * h) >= 0.95
 
 
+def test_randomly_sampled_box_gives_few_lines_on_its_edges():
+    """Uniform random samples, as a scan gives, not the paper's grid: few
+    samples lie on an edge, so the detections along it leave gaps of up to
+    10 to 15 spacings and stray corner points. The lines must still follow
+    the 12 edges, at most twice as many as edges (issue 7's bound); with
+    the old 6-spacing gap and corner cuts this box gave 32 lines."""
+    points, truth = shapes.random_box(20000, seed=0)
+    _, fl = _lines(points)
+    h = fl.spacing
+    print(fl.summary())
+    assert len(fl.lines) <= 24
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.9
+    assert precision(fl.polylines(), shapes.distance_to_box_edges, TOL * h) >= 0.95
+
+
 @pytest.mark.parametrize("seed", [0, 2])
 def test_noisy_cube_with_hole_still_gives_one_line_per_edge_or_rim(seed):
     clean, truth = shapes.cube_with_hole()
