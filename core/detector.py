@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 from . import kernels
 from .adaptive import LevelCache, refine
 from .feature_test import test_points
+from .gap_fill import fill_gaps
 from .analysis import KIND_CORNER, KIND_EDGE
 from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
                              strided_neighbours)
@@ -125,9 +126,11 @@ def _may_repeat(p: np.ndarray) -> bool:
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress):
     """The noise remedies of core/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes where the noise is
-    heavy), their k neighbours (strided where the noise is high) and ν(k)
-    at each k of the schedule ``nominal``."""
+    heavy), their k neighbours (strided where the noise is high), ν(k)
+    at each k of the schedule ``nominal``, and the plain k nearest neighbours
+    of the projected points (None when the noise was not heavy)."""
     n = len(frame)
+    projected = None
     heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)[params.k]
     known = {1: heavy}  # ν(k) of the plain kNN on these points: stride 1
@@ -136,7 +139,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # projection onto the local planes restores enough of them.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
         tree = prog.call(cKDTree, frame)
-        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+        neighbours = projected = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
         known = None  # new points: measure again
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
                               params.noise_quantile, np.radians(params.noise_target_deg),
@@ -145,7 +148,27 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
     floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)
-    return frame, neighbours, floor
+    return frame, neighbours, floor, projected
+
+
+def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    """(F,) for each gap-filled point, the detected point whose kind, angle
+    and level it takes: its nearest detected neighbour, or that of its
+    nearest filled neighbour that has one (a hole filled from its ends);
+    -1 where none is found among the neighbours."""
+    donor = np.full(len(detected), -1, dtype=np.int64)
+    donor[detected] = np.flatnonzero(detected)
+    todo = filled.copy()
+    while todo.size:
+        nb = neighbours[todo]
+        has = donor[nb] >= 0
+        got = has.any(axis=1)
+        if not got.any():
+            break
+        first = np.argmax(has, axis=1)
+        donor[todo[got]] = donor[nb[got, first[got]]]
+        todo = todo[~got]
+    return donor[filled]
 
 
 def detect(points, params: Parameters = Parameters(),
@@ -189,13 +212,15 @@ def detect(points, params: Parameters = Parameters(),
                         np.radians(params.exact_line_deg), params.exact_line_share,
                         tick=prog.tick) >= params.exact_cloud_share
     nominal = params.levels()
+    projected = None
     if exact:
         # No noise to measure: the paper's thresholds hold as they are, and
         # a small cluster of lines is a narrow face, not scattered noise.
         floor = {k: 0.0 for k, _ in nominal}
         tests = dataclasses.replace(params, min_cluster_relative=params.min_cluster_relative_exact)
     else:
-        frame, neighbours, floor = _noise_floors(frame, tree, neighbours, nominal, params, prog)
+        frame, neighbours, floor, projected = _noise_floors(frame, tree, neighbours, nominal,
+                                                            params, prog)
         tests = params
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
@@ -222,15 +247,29 @@ def detect(points, params: Parameters = Parameters(),
             accepted[small] = last
         prog.stage(0.95, 1.0)
         features, accepted = refine(cache, features, accepted, prog)
+    filled = None
+    if projected is not None and params.noisy_gap_rounds > 0:
+        detected = features
+        features = fill_gaps(frame, detected, projected, spacing, params.noisy_gap_distance,
+                             params.noisy_gap_support, params.noisy_gap_rounds, tick=prog.tick)
+        filled = np.flatnonzero(features & ~detected)
     prog.finish()
 
     ks = np.array([k for k, _ in levels], dtype=np.int16)
     sig = np.array([s for _, s in levels], dtype=np.float32)
     idx = accepted
-    kind = np.where(features, cache.kind[idx, everyone], 0).astype(np.int8)
-    angle = np.where(features, cache.angle[idx, everyone], 180.0).astype(np.float32)
-    k_used = np.where(features, ks[idx], 0).astype(np.int16)
-    sigma_used = np.where(features, sig[idx], 0.0).astype(np.float32)
+    source = everyone
+    if filled is not None and filled.size:
+        # A filled point takes the kind, angle and level of a detected one
+        # beside it on the line; it was never accepted itself.
+        donors = _fill_donors(filled, detected, projected)
+        features[filled[donors < 0]] = False
+        source = everyone.copy()
+        source[filled[donors >= 0]] = donors[donors >= 0]
+    kind = np.where(features, cache.kind[idx[source], source], 0).astype(np.int8)
+    angle = np.where(features, cache.angle[idx[source], source], 180.0).astype(np.float32)
+    k_used = np.where(features, ks[idx[source]], 0).astype(np.int16)
+    sigma_used = np.where(features, sig[idx[source]], 0.0).astype(np.float32)
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
         k_used, sigma_used = k_used[copies], sigma_used[copies]

@@ -133,6 +133,17 @@ class Parameters:
     #: are untouched.
     heavy_noise_deg: float = 20.0
     denoise_k: int = 16
+    #: On such heavily noisy clouds the detections' gaps along a line are
+    #: filled (core/gap_fill.py): a point within ``noisy_gap_distance`` local
+    #: spacings of the line of at least ``noisy_gap_support`` detected
+    #: neighbours, between their ends, is taken too; ``noisy_gap_rounds``
+    #: rounds (0: off). Our addition. Measured on the noisy ABC set (mean
+    #: MCC 0.332 without): 0.351, 0.358, 0.360, 0.359 and 0.347 at 0.25,
+    #: 0.3, 0.35, 0.4 and 0.5 spacings; support 2 or 4 and 6 rounds change it
+    #: by 0.005 at most.
+    noisy_gap_distance: float = 0.35
+    noisy_gap_support: int = 3
+    noisy_gap_rounds: int = 3
     #: A cloud is exact (samples lying exactly on their surfaces, as the
     #: vertices of a CAD mesh are) when at least ``exact_cloud_share`` of the
     #: noise sample have ``exact_line_share`` of their lines repeated: another

@@ -192,3 +192,47 @@ def test_exact_clouds_take_their_own_cluster_share():
     # ... while its own share does act on it
     strict = detect(exact, Parameters(min_cluster_relative_exact=1.0)).is_feature
     assert strict.sum() < found["exact"].sum()
+
+
+def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
+    """core/gap_fill.py: on a plane sampled at random, the samples near the
+    line y = 0 are the detections, with holes cut into them; the filling
+    closes the holes, adds nothing beyond the line's ends or far from it,
+    and leaves a blob of detections (no line) alone."""
+    from core.gap_fill import fill_gaps
+    from core.neighbourhoods import local_spacing
+    rng = np.random.default_rng(3)
+    p = np.c_[rng.random(20000) * 4 - 2, rng.random(20000) * 2 - 1, np.zeros(20000)]
+    nbr = nearest_neighbours(p, 20)
+    h = local_spacing(p, nbr)
+    near = np.abs(p[:, 1]) < 0.8 * h.mean()                          # a band about two rows wide
+    inside = np.abs(p[:, 0]) < 1.5
+    # holes 1.5 spacings long, which the neighbourhoods span
+    holes = (np.abs(((p[:, 0] + 1.25) % 0.5) - 0.25) < 0.75 * h.mean()) & (np.abs(p[:, 0]) < 1.3)
+    detected = near & inside & ~holes
+    out = fill_gaps(p, detected, nbr, h, 0.35, 3, 3)
+    assert (out >= detected).all()
+    on_line = np.abs(p[:, 1]) < 0.3 * h.mean()
+    assert (on_line & holes & inside).sum() >= 4
+    assert out[on_line & holes & inside].mean() >= 0.8              # holes closed
+    assert not out[np.abs(p[:, 0]) > 1.5 + 2 * h.mean()].any()       # not past the ends
+    added = out & ~detected
+    # not beside the line: within 0.35 spacings of the fitted line, which
+    # itself lies within a fraction of a spacing of y = 0
+    assert (np.abs(p[added, 1]) <= 0.5 * h[added]).all()
+    blob = np.hypot(p[:, 0], p[:, 1]) < 0.15
+    assert np.array_equal(fill_gaps(p, blob, nbr, h, 0.35, 3, 3), blob)
+
+
+def test_gap_fill_runs_only_on_heavily_noisy_clouds():
+    """The filling acts on clouds that are projected for heavy noise, and
+    on no other (Parameters.heavy_noise_deg)."""
+    hole, _ = shapes.cube_with_hole()
+    for points in (hole, shapes.jitter(hole, 0.8, seed=0)):
+        assert np.array_equal(detect(points).is_feature,
+                              detect(points, Parameters(noisy_gap_rounds=0)).is_feature)
+    heavy = shapes.jitter(hole, 3.0, seed=0)
+    on, off = detect(heavy), detect(heavy, Parameters(noisy_gap_rounds=0))
+    assert (on.is_feature >= off.is_feature).all() and on.is_feature.sum() > off.is_feature.sum()
+    added = on.is_feature & ~off.is_feature
+    assert (on.kind[added] > 0).all() and (on.k[added] > 0).all()
