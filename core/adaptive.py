@@ -4,8 +4,9 @@ The first pass (flatness test and Gauss map clustering at σ low and k high)
 gives many candidates. Then, for each candidate whose neighbourhood holds at
 least ``candidate_share`` candidates, σ is raised by 10 % and k lowered by one,
 and the candidate and its candidate neighbours are tested again at those
-values; whoever fails is removed for good ("the final set of detected features
-is a subset of the feature candidates", §5). This repeats until no candidate's
+values; whoever fails, and fails again at the next
+``Parameters.refine_confirm_levels`` levels, is removed for good ("the final
+set of detected features is a subset of the feature candidates", §5). This repeats until no candidate's
 neighbourhood is that dense, or a bound is reached (σ_max, k_min, iterations).
 Isolated candidates, with at most one candidate neighbour, are removed last.
 
@@ -109,9 +110,21 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
             pts = np.unique(who[at == L])
             cache.ensure(L, pts)
             ok = cache.feature[L, pts]
+            at_level = np.full(len(pts), L)
+            # A failure counts once the next levels confirm it: on uneven
+            # samples the test flips between neighbouring levels (k one
+            # smaller, σ 10 % larger) on true features too.
+            for extra in range(1, params.refine_confirm_levels + 1):
+                if L + extra > top_level or ok.all():
+                    break
+                again = np.flatnonzero(~ok)
+                cache.ensure(L + extra, pts[again])
+                rescued = again[cache.feature[L + extra, pts[again]]]
+                ok[rescued] = True
+                at_level[rescued] = L + extra
             failed[pts[~ok]] = True
             passed = pts[ok]
-            accepted[passed] = np.maximum(accepted[passed], L)
+            accepted[passed] = np.maximum(accepted[passed], at_level[ok])
         cand &= ~failed
     # "The existence of only one or no other feature candidate in the
     # neighborhood indicates that the candidate is ... an outlier."

@@ -56,6 +56,18 @@ class Parameters:
     #: The paper gives no number; 30 steps is more than the k bound allows
     #: with the defaults (20 → 8 is 12 steps), so the bound only guards odd settings.
     max_iterations: int = 30
+    #: A candidate that fails its test at a refinement level is removed only
+    #: if it fails at the next this many levels too (0: at once, as in the
+    #: paper's pseudocode). Our addition: on uneven samples the test flips
+    #: between neighbouring levels on true features (NH-Rep 00007974_5: most
+    #: of its lost feature points failed at level 1 or 2, where k is one or
+    #: two smaller). Measured with 0 / 1 / 2 / 3 levels: PCEDNet mean MCC
+    #: ABC 0.793 / 0.796 / 0.801 / 0.806, SHREC 0.435 / 0.450 / 0.460 /
+    #: 0.467, noisy ABC 0.360 / 0.368 / 0.373 / 0.377; but Table 2's noisy
+    #: cube drifts off the edges (mean distance 0.191 / 0.198 / 0.198 / 0.203
+    #: spacings, the issue allows 0.2) and the NH-Rep lines' precision falls
+    #: (0.914 / 0.905 / 0.889 / 0.883), so 1.
+    refine_confirm_levels: int = 1
     #: "The existence of only one or no other feature candidate in the
     #: neighborhood indicates that the candidate is ... an outlier" (§4.3): a
     #: candidate needs at least this many candidate neighbours to stay.
@@ -87,7 +99,7 @@ class Parameters:
     #: cover 0.670 / 0.674 / 0.740 of its sharp vertices, at precision
     #: 0.896 / 0.911 / 0.905. Below 0.25 the lines fragment: a Poisson-sampled
     #: box gives 22 / 21 / 29 lines for its 12 edges, the demo part 31 / 29 /
-    #: 39. Noisy clouds keep 0.3: at 0.15 the noisy ABC mean falls from 0.332
+    #: 39 (with the line settings of then). Noisy clouds keep 0.3: at 0.15 the noisy ABC mean falls from 0.332
     #: to 0.319.
     min_cluster_relative_exact: float = 0.25
     #: A cluster is a face only when its neighbours spread in two directions:
@@ -200,6 +212,8 @@ class Parameters:
         if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0
                 and 0.0 < self.exact_cloud_share <= 1.0):
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
+        if not (isinstance(self.refine_confirm_levels, int) and self.refine_confirm_levels >= 0):
+            raise ValueError("refine_confirm_levels must be a whole number >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         return self

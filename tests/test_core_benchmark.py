@@ -32,7 +32,7 @@ def _mean_mcc(name):
 def test_abc_mean_mcc_beats_every_published_method():
     # Published means on this set: covariance 0.44, EC-Net 0.47, PCEDNet
     # 0.69-0.76, PCPNet trained on ABC 0.82; the target is 0.75, and
-    # this guards what is reached (0.793).
+    # this guards what is reached (0.796).
     mean, rows = _mean_mcc("abc")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.79

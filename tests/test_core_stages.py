@@ -236,3 +236,20 @@ def test_gap_fill_runs_only_on_heavily_noisy_clouds():
     assert (on.is_feature >= off.is_feature).all() and on.is_feature.sum() > off.is_feature.sum()
     added = on.is_feature & ~off.is_feature
     assert (on.kind[added] > 0).all() and (on.k[added] > 0).all()
+
+
+def test_a_refinement_failure_must_be_confirmed_at_the_next_level():
+    """Parameters.refine_confirm_levels: on irregular samples a true edge
+    point may fail at one level and pass at the next; kept, it adds to the
+    edges' recall and not to the distance from them, and it keeps the kind
+    and angle of the level where it passed (a failed level has none)."""
+    points, truth = shapes.random_box(20000, seed=1)
+    paper = detect(points, Parameters(refine_confirm_levels=0))
+    ours = detect(points)
+    assert ours.is_feature[truth].mean() > paper.is_feature[truth].mean()
+    d_paper = shapes.distance_to_box_edges(points[paper.is_feature]).mean()
+    d_ours = shapes.distance_to_box_edges(points[ours.is_feature]).mean()
+    assert d_ours <= 1.05 * d_paper
+    f = ours.is_feature
+    assert (ours.kind[f] > 0).all() and (ours.k[f] > 0).all()
+    assert np.median(ours.angle[f]) < 100                       # the box's 90° edges
