@@ -10,7 +10,6 @@ the model's bounding radius.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 def cube(n: int = 42, size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -147,6 +146,9 @@ def random_box(n: int = 20000, size: tuple = (4.0, 3.0, 1.2), seed: int = 0):
         pts[:, w] = value
         out.append(pts)
     points = np.concatenate(out)
+    # Imported here: the rest of this module is numpy only, and
+    # tools/matrix_check.py imports it inside Blender before scipy is there.
+    from scipy.spatial import cKDTree
     spacing = float(np.median(cKDTree(points).query(points, 2)[0][:, 1]))
     return points, distance_to_box_edges(points, size) < 0.5 * spacing
 
