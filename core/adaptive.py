@@ -6,8 +6,9 @@ least ``candidate_share`` candidates, σ is raised by 10 % and k lowered by one,
 and the candidate and its candidate neighbours are tested again at those
 values; whoever fails, and fails again at the next
 ``Parameters.refine_confirm_levels`` levels, is removed for good ("the final
-set of detected features is a subset of the feature candidates", §5). This repeats until no candidate's
-neighbourhood is that dense, or a bound is reached (σ_max, k_min, iterations).
+set of detected features is a subset of the feature candidates", §5). This
+repeats until no candidate's neighbourhood is that dense, or a bound is
+reached (σ_max, k_min, iterations).
 Isolated candidates, with at most one candidate neighbour, are removed last.
 
 The paper's pseudocode walks the candidates one by one, so its outcome depends

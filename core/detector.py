@@ -9,9 +9,9 @@ adaptive method then refines the candidates (§4.3).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
-import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Optional
 

@@ -99,8 +99,8 @@ class Parameters:
     #: cover 0.670 / 0.674 / 0.740 of its sharp vertices, at precision
     #: 0.896 / 0.911 / 0.905. Below 0.25 the lines fragment: a Poisson-sampled
     #: box gives 22 / 21 / 29 lines for its 12 edges, the demo part 31 / 29 /
-    #: 39 (with the line settings of then). Noisy clouds keep 0.3: at 0.15 the noisy ABC mean falls from 0.332
-    #: to 0.319.
+    #: 39 (with the line settings of then). Noisy clouds keep 0.3: at 0.15
+    #: the noisy ABC mean falls from 0.332 to 0.319.
     min_cluster_relative_exact: float = 0.25
     #: A cluster is a face only when its neighbours spread in two directions:
     #: the second principal variance of their positions at least this share of
