@@ -1,6 +1,8 @@
 """Prints how often a run polls the caller's cancel check (the API promises at
 least every 0.2 s of work) and how long the run takes, on a noisy cube with a
-hole at several densities. A benchmark that prints figures, not a test.
+hole at several densities, with the paper's 0.4 % jitter and, on the densest,
+3 % (noise so heavy that the run takes the projection and the widest strided
+neighbourhoods of core/noise.py). A benchmark that prints figures, not a test.
 
     .venv/bin/python bench/cancel_gaps.py [SPACING ...]
 """
@@ -16,11 +18,12 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from core import detect, shapes  # noqa: E402
 
 
-def main(spacings):
-    print(f"{'points':>8} {'seconds':>8} {'polls':>6} {'max gap s':>9} {'p99 gap s':>9}")
-    for spacing in spacings:
+def main(runs):
+    print(f"{'points':>8} {'noise %':>7} {'seconds':>8} {'polls':>6} {'max gap s':>9} "
+          f"{'p99 gap s':>9}")
+    for spacing, percent in runs:
         points, _ = shapes.cube_with_hole(spacing=spacing)
-        points = shapes.jitter(points, 0.4, seed=2,
+        points = shapes.jitter(points, percent, seed=2,
                                radius=shapes.PAPER_RADIUS_IN_SPACINGS * spacing)
         stamps = []
 
@@ -32,9 +35,10 @@ def main(spacings):
         detect(points, cancel=cancel)
         t1 = time.perf_counter()
         gaps = np.diff([t0, *stamps, t1])
-        print(f"{len(points):8d} {t1 - t0:8.2f} {len(stamps):6d} {gaps.max():9.3f} "
+        print(f"{len(points):8d} {percent:7.1f} {t1 - t0:8.2f} {len(stamps):6d} {gaps.max():9.3f} "
               f"{np.percentile(gaps, 99):9.3f}", flush=True)
 
 
 if __name__ == "__main__":
-    main([float(s) for s in sys.argv[1:]] or [0.25, 0.12, 0.08])
+    given = [(float(s), 0.4) for s in sys.argv[1:]]
+    main(given or [(0.25, 0.4), (0.12, 0.4), (0.08, 0.4), (0.08, 3.0)])

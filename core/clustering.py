@@ -253,7 +253,7 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
     """
     B, n, _ = lines.shape
     sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))
-    compiled = kernels.load()
+    compiled = kernels.load(tick)
     if compiled is not None and B:
         out = np.empty((B, n), dtype=np.int64)
         lines = np.ascontiguousarray(lines, dtype=np.float64)

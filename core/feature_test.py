@@ -80,7 +80,7 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     centres = which[sel]
     nbr = neighbours[centres, :k]
     todo = np.arange(len(centres))
-    compiled = kernels.load()
+    compiled = kernels.load(progress.tick)
     if flatness is not None and compiled is not None:
         # Compiled, the flatness test needs no line arrays: they are built
         # below for the few points that are not flat.
@@ -111,6 +111,10 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
     if not h.size:
         return
+    # The face tests below are whole-block numpy passes, each up to about
+    # 0.1 s on a block of noisy candidates: a tick between them keeps the
+    # cancel promise.
+    progress.tick()
     offsets = points[nbr[h]] - points[centres[h]][:, None, :]
     votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
     faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
@@ -120,11 +124,13 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
     # On the feature, not beside it: p must lie near the line where two of
     # its faces meet.
+    progress.tick()
     member, normal, offset, usable = face_planes(offsets, votes, faces, 2)
     hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
     if params.min_split_gain > 0:
         hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
     feat[out[h]] = hit
+    progress.tick()
     if hit.any():
         g = np.flatnonzero(hit)
         angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], faces[g], votes[g])

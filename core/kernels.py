@@ -24,6 +24,7 @@ threads at once.
 from __future__ import annotations
 
 import os
+import threading
 from functools import lru_cache
 
 
@@ -60,14 +61,28 @@ def _try_each(k) -> None:
                      np.empty((1, 3), dtype=np.int64))
 
 
-def load():
+def load(tick=None):
     """The compiled kernels (the module core/numba_kernels.py, its machine
     code loaded), or None where numba is missing, fails, or is turned off.
     The detector calls this once on a helper thread at its start, so that
-    the loading overlaps the kd-tree work, which releases the GIL."""
+    the loading overlaps the kd-tree work, which releases the GIL.
+
+    tick: called about every 0.05 s while the loading is still going on
+    (0.3 to 0.5 s from numba's cache, 5 s for a first compile), so that a
+    caller's cancel check keeps its 0.2 s promise; it may raise to stop the
+    wait (the loading itself goes on and is cached)."""
     if os.environ.get(ENV, "").strip().lower() in ("numpy", "0", "off", "no"):
         return None
-    return _compiled()
+    if tick is None or _compiled.cache_info().currsize:
+        return _compiled()
+    box: dict = {}
+    helper = threading.Thread(target=lambda: box.setdefault("kernels", _compiled()),
+                              name="sharp-features-kernels-wait", daemon=True)
+    helper.start()
+    while helper.is_alive():
+        tick()
+        helper.join(0.05)
+    return box.get("kernels")
 
 
 def backend() -> str:

@@ -28,6 +28,11 @@ def normalised_frame(points: np.ndarray) -> np.ndarray:
 
 #: Points per kd-tree query call, so that progress and cancel checks come often.
 QUERY_CHUNK = 32768
+#: ... and at most this many neighbour ranks per call in all (QUERY_CHUNK
+#: points at k = 20): a strided query that reaches the 320th neighbour takes
+#: proportionally fewer points per call (measured: 0.6 s a call at 32,768
+#: points, against the 0.2 s cancel promise).
+QUERY_RANKS = QUERY_CHUNK * 21
 
 
 def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
@@ -38,10 +43,12 @@ def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
     between them; ``finish(idx, start, stop)`` turns each chunk's rows into
     the (stop − start, out_width) rows kept."""
     out = np.empty((len(query), out_width or width), dtype=np.int64)
-    for start in range(0, len(query), QUERY_CHUNK):
+    deepest = int(np.max(k))
+    chunk = max(256, min(QUERY_CHUNK, QUERY_RANKS // deepest))
+    for start in range(0, len(query), chunk):
         if tick is not None:
             tick(start / len(query))
-        stop = min(start + QUERY_CHUNK, len(query))
+        stop = min(start + chunk, len(query))
         _, idx = tree.query(query[start:stop], k=k, workers=-1)
         idx = np.asarray(idx).reshape(stop - start, width)
         out[start:stop] = idx if finish is None else finish(idx, start, stop)

@@ -74,7 +74,7 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
     if tick is not None:
         tick()
     order = sorted(set(ks))
-    compiled = kernels.load()
+    compiled = kernels.load(tick)
     if compiled is not None:
         levels = np.empty((len(sample), len(order)))
         pts = np.ascontiguousarray(points, dtype=np.float64)
@@ -117,7 +117,7 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
     """
     sample = noise_sample(len(points))[::2]
     limit = np.cos(max_angle)
-    compiled = kernels.load()
+    compiled = kernels.load(tick)
     if compiled is not None:
         share = np.empty(len(sample))
         compiled.repeated_share(np.ascontiguousarray(points, dtype=np.float64),
@@ -185,7 +185,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     out = np.empty_like(points)
     n = len(points)
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
-    step = 65536
+    step = 16384  # a block takes about 0.07 s: ticks well inside the 0.2 s cancel promise
     for start in range(0, n, step):
         if tick is not None:
             tick()
