@@ -236,8 +236,11 @@ def dihedral_angles(offsets: np.ndarray, normals: np.ndarray, top_ok: np.ndarray
     """
     B = offsets.shape[0]
     m = top_ok.shape[1]
-    owner = votes.argmax(axis=2)                                           # (B, k)
-    owned = votes.max(axis=2) > 0
+    # A neighbour belongs to the counted face it votes for most; votes for a
+    # cluster that failed the face tests do not take it away from one.
+    counted = np.where(top_ok[:, None, :], votes, 0.0)
+    owner = counted.argmax(axis=2)                                         # (B, k)
+    owned = counted.max(axis=2) > 0
 
     angle = np.full(B, 180.0)
     for a in range(m):

@@ -253,3 +253,15 @@ def test_a_refinement_failure_must_be_confirmed_at_the_next_level():
     f = ours.is_feature
     assert (ours.kind[f] > 0).all() and (ours.k[f] > 0).all()
     assert np.median(ours.angle[f]) < 100                       # the box's 90° edges
+
+
+def test_every_feature_on_an_irregular_box_gets_an_angle():
+    """A neighbour voting mostly for a cluster that failed the face tests
+    still belongs to a counted face when it votes for one: before, such
+    votes left a face without neighbours, and 16 of the random box's 535
+    features had no angle (180, "flat")."""
+    points, _ = shapes.random_box(20000, seed=1)
+    result = detect(points)
+    edges = result.is_feature & (result.kind == 1)
+    assert (result.angle[result.is_feature] < 180).all()
+    assert abs(np.median(result.angle[edges]) - 90) < 10
