@@ -215,6 +215,12 @@ def distinct_faces(normals: np.ndarray, faces: np.ndarray, min_angle: float) -> 
     neighbouring clusters; they are one surface, so a rim stays an edge and
     only a meeting of truly different faces is a corner.
     """
+    return distinct_face_mask(normals, faces, min_angle).sum(axis=1)
+
+
+def distinct_face_mask(normals: np.ndarray, faces: np.ndarray, min_angle: float) -> np.ndarray:
+    """(B, m) the faces that :func:`distinct_faces` counts: each face but
+    those within ``min_angle`` of a larger counted one."""
     m = faces.shape[1]
     duplicate = np.zeros_like(faces)
     for b in range(1, m):
@@ -222,7 +228,7 @@ def distinct_faces(normals: np.ndarray, faces: np.ndarray, min_angle: float) -> 
             cos = np.abs(np.einsum("bd,bd->b", normals[:, a], normals[:, b]))
             close = np.arccos(np.clip(cos, 0.0, 1.0)) < min_angle
             duplicate[:, b] |= faces[:, a] & ~duplicate[:, a] & faces[:, b] & close
-    return (faces & ~duplicate).sum(axis=1)
+    return faces & ~duplicate
 
 
 def dihedral_angles(offsets: np.ndarray, normals: np.ndarray, top_ok: np.ndarray,

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, distinct_faces,
-                       edge_distance, face_extent_ok, face_normals, face_one_sided, face_planes,
-                       face_votes, significant_clusters, split_gain)
+from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, distinct_face_mask,
+                       distinct_faces, edge_distance, face_extent_ok, face_normals,
+                       face_one_sided, face_planes, face_votes, significant_clusters,
+                       split_gain)
 from . import kernels
 from .clustering import cluster_lines
 from .flatness import flat_points, is_flat
@@ -129,10 +130,15 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
     if params.min_split_gain > 0:
         hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
+    # Two faces whose lines are only about σ apart are one surface that the
+    # clustering split (a plane's lines smeared by a sample beside an
+    # edge): an edge needs two faces further apart than that.
+    edge_faces = distinct_face_mask(normals, faces, params.edge_min_angle_factor * sigma)
+    hit &= edge_faces.sum(axis=1) >= 2
     feat[out[h]] = hit
     progress.tick()
     if hit.any():
         g = np.flatnonzero(hit)
-        angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], faces[g], votes[g])
+        angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
         distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)

@@ -66,8 +66,12 @@ class Parameters:
     #: 0.467, noisy ABC 0.360 / 0.368 / 0.373 / 0.377; but Table 2's noisy
     #: cube drifts off the edges (mean distance 0.191 / 0.198 / 0.198 / 0.203
     #: spacings, the issue allows 0.2) and the NH-Rep lines' precision falls
-    #: (0.914 / 0.905 / 0.889 / 0.883), so 1.
-    refine_confirm_levels: int = 1
+    #: (0.914 / 0.905 / 0.889 / 0.883). Those stray points were planes split
+    #: into two clusters; with ``edge_min_angle_factor`` they are no edge,
+    #: and confirming over every remaining level (30, more than the schedule
+    #: holds) gives ABC 0.829, SHREC 0.480, noisy ABC 0.379, Table 2 0.185
+    #: and NH-Rep precision 0.943 (README, Results).
+    refine_confirm_levels: int = 30
     #: "The existence of only one or no other feature candidate in the
     #: neighborhood indicates that the candidate is ... an outlier" (§4.3): a
     #: candidate needs at least this many candidate neighbours to stay.
@@ -127,6 +131,14 @@ class Parameters:
     #: clustering (see analysis.distinct_faces). Our addition; the paper
     #: counts clusters only.
     corner_min_angle_factor: float = 3.0
+    #: ... and an edge needs two faces further apart than this multiple of
+    #: σ. Our addition: a sample beside an edge sees one face's lines smeared
+    #: over about σ and the clustering may split them into two "faces"; such
+    #: a point passed as an edge with a dihedral angle near 180° or near 0°
+    #: (measured: 18 % of the edge features of shapes.random_box had angles
+    #: below 20° or above 140°, against the true 90°). 2 keeps Table 1's
+    #: 140° end of the planes (normals 40° apart); 3 lost 3 % of it.
+    edge_min_angle_factor: float = 2.0
 
     # ---- noise floor (core/noise.py; our addition, see there for why)
     #: ν(k) is this quantile, over the points, of their lines' median spread.

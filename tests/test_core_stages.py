@@ -238,18 +238,21 @@ def test_gap_fill_runs_only_on_heavily_noisy_clouds():
     assert (on.kind[added] > 0).all() and (on.k[added] > 0).all()
 
 
-def test_a_refinement_failure_must_be_confirmed_at_the_next_level():
+def test_a_refinement_failure_must_be_confirmed_at_the_next_levels():
     """Parameters.refine_confirm_levels: on irregular samples a true edge
-    point may fail at one level and pass at the next; kept, it adds to the
-    edges' recall and not to the distance from them, and it keeps the kind
-    and angle of the level where it passed (a failed level has none)."""
+    point may fail at one level and pass at a later one; kept, it adds to
+    the edges' recall and little to the distance from them (measured: mean
+    0.70 to 0.76 nearest-neighbour spacings, the farthest unchanged), and it
+    keeps the kind and angle of the level where it passed (a failed level
+    has none)."""
     points, truth = shapes.random_box(20000, seed=1)
     paper = detect(points, Parameters(refine_confirm_levels=0))
     ours = detect(points)
-    assert ours.is_feature[truth].mean() > paper.is_feature[truth].mean()
-    d_paper = shapes.distance_to_box_edges(points[paper.is_feature]).mean()
-    d_ours = shapes.distance_to_box_edges(points[ours.is_feature]).mean()
-    assert d_ours <= 1.05 * d_paper
+    assert ours.is_feature[truth].mean() > paper.is_feature[truth].mean() + 0.01
+    d_paper = shapes.distance_to_box_edges(points[paper.is_feature])
+    d_ours = shapes.distance_to_box_edges(points[ours.is_feature])
+    assert d_ours.mean() <= 1.15 * d_paper.mean()
+    assert d_ours.max() <= d_paper.max() + 1e-12
     f = ours.is_feature
     assert (ours.kind[f] > 0).all() and (ours.k[f] > 0).all()
     assert np.median(ours.angle[f]) < 100                       # the box's 90° edges
