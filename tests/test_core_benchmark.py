@@ -32,26 +32,26 @@ def _mean_mcc(name):
 def test_abc_mean_mcc_beats_every_published_method():
     # Published means on this set: covariance 0.44, EC-Net 0.47, PCEDNet
     # 0.69-0.76, PCPNet trained on ABC 0.82; the target is 0.75, and
-    # this guards what is reached (0.796).
+    # this guards what is reached (0.829, above PCPNet's).
     mean, rows = _mean_mcc("abc")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.79
+    assert mean >= 0.82
 
 
 def test_shrec_mean_mcc_does_not_regress():
     # Target 0.50 (published best 0.52) is not reached yet; this guards what
-    # is (0.434).
+    # is (0.480).
     mean, rows = _mean_mcc("shrec")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.42
+    assert mean >= 0.47
 
 
 def test_noisy_abc_mean_mcc_does_not_regress():
     # Target 0.40 (published best 0.42) is not reached yet; this guards what
-    # is (0.332).
+    # is (0.379).
     mean, rows = _mean_mcc("abc_noise")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.32
+    assert mean >= 0.37
 
 
 def test_the_detector_sees_neither_normals_nor_colours(tmp_path):

@@ -86,7 +86,7 @@ def test_randomly_sampled_box_gives_few_lines_on_its_edges():
     samples lie on an edge, so the detections along it leave gaps of up to
     10 to 15 spacings and stray corner points. The lines must still follow
     the 12 edges, at most twice as many as edges (issue 7's bound); with
-    the old 6-spacing gap and corner cuts this box gave 32 lines."""
+    the old 6-spacing gap and corner cuts this box gave 32 lines, now 15."""
     points, truth = shapes.random_box(20000, seed=0)
     _, fl = _lines(points)
     h = fl.spacing
@@ -215,8 +215,8 @@ def test_nhrep_model_lines_against_its_sharp_curves():
     The mesh's vertices lie exactly on its faces, so the detector takes it
     as exact (no noise floor, Parameters.exact_line_deg); before that it
     mistook this thin, unevenly sampled plate for heavy noise and found
-    nothing. Its recall (about 0.46) bounds the coverage of all true points
-    (about 0.67), which is reported and guarded, not held to 0.9."""
+    nothing. Its recall (about 0.49) bounds the coverage of all true points
+    (about 0.74), which is reported and guarded, not held to 0.9."""
     points, segments, true_curves = _nhrep_truth()
     assert true_curves == 55
     truth = np.zeros(len(points), bool)
@@ -231,7 +231,7 @@ def test_nhrep_model_lines_against_its_sharp_curves():
     recall = found.sum() / truth.sum()
     _report("nhrep 00007974_5", fl, cov_all, prec, true_curves,
             f"; detector recall {recall:.3f}; coverage of the found ones {cov_found:.3f}")
-    assert prec >= 0.90 and cov_found >= 0.95 and cov_all >= 0.65 and recall >= 0.44
+    assert prec >= 0.93 and cov_found >= 0.95 and cov_all >= 0.72 and recall >= 0.47
     assert len(fl.lines) <= 2 * true_curves
 
 
