@@ -11,9 +11,8 @@ that line, and between their ends along it (so lines are not extended past
 their ends). Repeated a few rounds, a hole closes from both sides.
 
 Measured on the noisy ABC set of the PCEDNet benchmark (README, Results):
-mean MCC 0.332 without, 0.360 with (0.368 with the refinement's
-confirmation added after it), each of the three models with any detection
-up by 0.02 to 0.06. It is not used on clean or mildly noisy
+mean MCC 0.332 without, 0.360 with (0.379 with the refinement rules added
+after it), each of the three models with any detection up by 0.02 to 0.06. It is not used on clean or mildly noisy
 clouds, where a hole in the detections is a stretch where no sample lies
 close enough to the feature (the ABC labels have the same holes), and
 filling it only adds points beside the line: run on every cloud, a first

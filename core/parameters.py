@@ -224,6 +224,8 @@ class Parameters:
         if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0
                 and 0.0 < self.exact_cloud_share <= 1.0):
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
+        if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
+            raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
         if not (isinstance(self.refine_confirm_levels, int) and self.refine_confirm_levels >= 0):
             raise ValueError("refine_confirm_levels must be a whole number >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):

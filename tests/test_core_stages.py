@@ -153,6 +153,8 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(k=6).validated()
     with pytest.raises(ValueError, match="min_cluster_relative"):
         Parameters(min_cluster_relative_exact=1.5).validated()
+    with pytest.raises(ValueError, match="edge_min_angle_factor"):
+        Parameters(edge_min_angle_factor=-1.0).validated()
     # The adaptive bounds do not apply to the global method.
     assert Parameters(method="global", k=6, sigma=1.3).validated().k == 6
 
