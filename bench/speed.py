@@ -46,9 +46,9 @@ def run_one(n: int, impl: str, method: str, out: str) -> None:
         sys.path.insert(0, os.path.join(REPO, "bench"))
         import reference
         reference.install()
-    elif impl == "numpy":
-        os.environ["SHARP_FEATURES_KERNELS"] = "numpy"  # core/kernels.py: the numpy path
     from core import Parameters, detect, kernels
+    if impl == "numpy":
+        os.environ[kernels.ENV] = "numpy"  # read at each kernels.load: the numpy path
     points = cloud(n)
     t0 = time.perf_counter()
     cpu0 = time.process_time()

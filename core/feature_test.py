@@ -67,7 +67,7 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
         _test_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
                     flatness, out)
 
-    for_each_block(run, blocks, worker_count())
+    for_each_block(run, blocks, worker_count())  # a name tests may patch
     kind[~feat] = KIND_NONE
     return out
 

@@ -24,8 +24,9 @@ threads at once.
 from __future__ import annotations
 
 import os
-import threading
 from functools import lru_cache
+
+from .progress import call_polling
 
 
 ENV = "SHARP_FEATURES_KERNELS"
@@ -75,14 +76,7 @@ def load(tick=None):
         return None
     if tick is None or _compiled.cache_info().currsize:
         return _compiled()
-    box: dict = {}
-    helper = threading.Thread(target=lambda: box.setdefault("kernels", _compiled()),
-                              name="sharp-features-kernels-wait", daemon=True)
-    helper.start()
-    while helper.is_alive():
-        tick()
-        helper.join(0.05)
-    return box.get("kernels")
+    return call_polling(_compiled, tick, 0.05)
 
 
 def backend() -> str:

@@ -57,23 +57,30 @@ class Progress:
         ticking: for single library calls that take longer than a poll (a
         kd-tree build, a sort of a million rows) and release the GIL. On a
         cancel the helper's result is dropped when it ends; nothing waits."""
-        box: dict = {}
-
-        def target():
-            try:
-                box["value"] = fn(*args, **kwargs)
-            except BaseException as exc:  # handed to the caller below
-                box["error"] = exc
-
-        helper = threading.Thread(target=target, name="sharp-features-call", daemon=True)
-        helper.start()
-        while helper.is_alive():
-            helper.join(self._poll)
-            self.tick()
-        if "error" in box:
-            raise box["error"]
-        return box["value"]
+        return call_polling(lambda: fn(*args, **kwargs), self.tick, self._poll)
 
     def finish(self) -> None:
         self._span = (1.0, 1.0)
         self.tick(1.0, force=True)
+
+
+def call_polling(fn: Callable, tick: Callable[[], None], poll: float):
+    """fn(), run on a helper thread while this one calls ``tick`` every
+    ``poll`` seconds until it ends; returns its result or raises its error.
+    A tick that raises (a cancel) leaves the helper to finish on its own."""
+    box: dict = {}
+
+    def target():
+        try:
+            box["value"] = fn()
+        except BaseException as exc:  # handed to the caller below
+            box["error"] = exc
+
+    helper = threading.Thread(target=target, name="sharp-features-call", daemon=True)
+    helper.start()
+    while helper.is_alive():
+        helper.join(poll)
+        tick()
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
