@@ -26,6 +26,7 @@ from .analysis import KIND_CORNER, KIND_EDGE
 from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
                              strided_neighbours)
 from .memory import check_fits
+from .folds import fold_points
 from .noise import choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
 from .progress import Cancelled, Progress
@@ -219,6 +220,7 @@ def detect(points, params: Parameters = Parameters(),
         floor = {k: 0.0 for k, _ in nominal}
         tests = dataclasses.replace(params, min_cluster_relative=params.min_cluster_relative_exact)
     else:
+        raw = frame
         frame, neighbours, floor, projected = _noise_floors(frame, tree, neighbours, nominal,
                                                             params, prog)
         tests = params
@@ -253,6 +255,14 @@ def detect(points, params: Parameters = Parameters(),
         features = fill_gaps(frame, detected, projected, spacing, params.noisy_gap_distance,
                              params.noisy_gap_support, params.noisy_gap_rounds, tick=prog.tick)
         filled = np.flatnonzero(features & ~detected)
+    folds = None
+    if projected is not None and params.fold_k > 0:
+        # On the unprojected points: the projection pulls a thin plate's two
+        # sheets together, which is what the test looks for.
+        folds = fold_points(raw, tree, min(params.fold_k, n - 1), params.fold_min_offset,
+                            params.fold_min_density_ratio, params.fold_max_kurtosis,
+                            tick=prog.tick) & ~features
+        features = features | folds
     prog.finish()
 
     ks = np.array([k for k, _ in levels], dtype=np.int16)
@@ -270,6 +280,14 @@ def detect(points, params: Parameters = Parameters(),
     angle = np.where(features, cache.angle[idx[source], source], 180.0).astype(np.float32)
     k_used = np.where(features, ks[idx[source]], 0).astype(np.int16)
     sigma_used = np.where(features, sig[idx[source]], 0.0).astype(np.float32)
+    if folds is not None:
+        # The surface turns back on itself there (angle 0). The clustering
+        # never accepted these points: they report the fold test's k and
+        # the first level's σ.
+        kind[folds] = 1
+        angle[folds] = 0.0
+        k_used[folds] = min(params.fold_k, n - 1)
+        sigma_used[folds] = sig[0]
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
         k_used, sigma_used = k_used[copies], sigma_used[copies]

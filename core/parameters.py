@@ -168,6 +168,27 @@ class Parameters:
     noisy_gap_distance: float = 0.35
     noisy_gap_support: int = 3
     noisy_gap_rounds: int = 3
+    #: On such heavily noisy clouds, the rims of sheets thinner than the
+    #: neighbourhood are found as well (core/folds.py): the Gauss map holds
+    #: lines, so a plate's two sides are one cluster, and its rim, whose side
+    #: wall the noise scatters, looks flat. Over its ``fold_k`` nearest
+    #: neighbours a point is on such a rim when their centroid lies off it in
+    #: their plane by at least ``fold_min_offset`` of their RMS radius there
+    #: (0 inside a sheet, 0.75 on a straight border), and, as medians over
+    #: its neighbours, they lie at least ``fold_min_density_ratio`` times as
+    #: densely in that plane as on the point's own sheet (one sheet: 1, two:
+    #: 2) with a kurtosis of their distances from the plane of at most
+    #: ``fold_max_kurtosis`` (one sheet with Gaussian noise: 3). Our
+    #: addition. Measured on the noisy PCEDNet plate 7034 (MCC 0 without):
+    #: k 40 / 60 / 80 gave 0.40 / 0.61 / 0.58, offset 0.3 / 0.5 at k = 60
+    #: gave 0.53 / 0.48; density ratio 1.5 / 1.6 / 1.7 with the kurtosis
+    #: at 2.5: 0.64 / 0.63 / 0.61, but 1.5 lets 19 % of the border of one
+    #: noisy open sheet (noise 1.5 spacings) through, 1.7 lets 1 %. 0 turns
+    #: it off; otherwise at least 6.
+    fold_k: int = 60
+    fold_min_offset: float = 0.4
+    fold_min_density_ratio: float = 1.7
+    fold_max_kurtosis: float = 2.5
     #: A cloud is exact (samples lying exactly on their surfaces, as the
     #: vertices of a CAD mesh are) when at least ``exact_cloud_share`` of the
     #: noise sample have ``exact_line_share`` of their lines repeated: another
@@ -226,6 +247,11 @@ class Parameters:
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
+        if not (isinstance(self.fold_k, int) and (self.fold_k == 0 or 6 <= self.fold_k <= 256)):
+            raise ValueError(f"fold_k must be 0 (off) or a whole number from 6 to 256, not {self.fold_k}")
+        if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0
+                and self.fold_max_kurtosis >= 0.0):
+            raise ValueError("fold_min_offset, fold_min_density_ratio and fold_max_kurtosis must be >= 0")
         if not (isinstance(self.refine_confirm_levels, int) and self.refine_confirm_levels >= 0):
             raise ValueError("refine_confirm_levels must be a whole number >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):

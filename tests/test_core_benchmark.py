@@ -46,12 +46,11 @@ def test_shrec_mean_mcc_does_not_regress():
     assert mean >= 0.47
 
 
-def test_noisy_abc_mean_mcc_does_not_regress():
-    # Target 0.40 (published best 0.42) is not reached yet; this guards what
-    # is (0.379).
+def test_noisy_abc_mean_mcc_reaches_the_target():
+    # Target 0.40 (published best 0.42); reached: 0.530.
     mean, rows = _mean_mcc("abc_noise")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.37
+    assert mean >= 0.50
 
 
 def test_the_detector_sees_neither_normals_nor_colours(tmp_path):

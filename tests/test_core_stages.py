@@ -155,6 +155,8 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(min_cluster_relative_exact=1.5).validated()
     with pytest.raises(ValueError, match="edge_min_angle_factor"):
         Parameters(edge_min_angle_factor=-1.0).validated()
+    with pytest.raises(ValueError, match="fold_k"):
+        Parameters(fold_k=3).validated()
     # The adaptive bounds do not apply to the global method.
     assert Parameters(method="global", k=6, sigma=1.3).validated().k == 6
 
@@ -270,3 +272,60 @@ def test_every_feature_on_an_irregular_box_gets_an_angle():
     edges = result.is_feature & (result.kind == 1)
     assert (result.angle[result.is_feature] < 180).all()
     assert abs(np.median(result.angle[edges]) - 90) < 10
+
+
+def _noisy_sheets(noise_spacings: float, seed: int = 1):
+    """A plate two spacings thick (shapes.random_box, 20,000 samples), an
+    open flat sheet and an open cylinder sheet of the same size and density,
+    each moved by noise uniform in a ball of ``noise_spacings`` spacings;
+    and that spacing."""
+    n, a, b = 20000, 6.0, 4.0
+    h = np.sqrt(2 * a * b / n)                 # the plate's two big faces hold most samples
+    plate, _ = shapes.random_box(n, (a, b, 2 * h), seed=seed)
+    rng = np.random.default_rng(seed)
+    u = rng.random((n, 2)) * [a, b]
+    flat = np.c_[u, np.zeros(n)]
+    radius = 3.0
+    cylinder = np.c_[radius * np.sin(u[:, 0] / radius), u[:, 1], radius * np.cos(u[:, 0] / radius)]
+    h_sheet = np.sqrt(a * b / n)
+    noisy = [shapes.jitter(s, 100 * noise_spacings, seed=seed, radius=r)
+             for s, r in ((plate, h), (flat, h_sheet), (cylinder, h_sheet))]
+    return noisy, (a, b, 2 * h), h
+
+
+def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
+    """core/folds.py: the rims of a plate thinner than the neighbourhood,
+    where the Gauss map sees one line for both sides; not the border of one
+    open sheet, which is one-sided too but has one sheet."""
+    from scipy.spatial import cKDTree
+    from core.folds import fold_points
+    d = Parameters()
+    (plate, flat, cylinder), size, h = _noisy_sheets(0.9)
+
+    def folds(points):
+        return fold_points(points, cKDTree(points), d.fold_k, d.fold_min_offset,
+                           d.fold_min_density_ratio, d.fold_max_kurtosis)
+
+    found = folds(plate)
+    dist = shapes.distance_to_box_edges(plate, size) / h
+    assert found.sum() > 300
+    assert (dist[found] <= 1.5).mean() >= 0.95                 # on the rims
+    assert found[dist <= 0.5].mean() >= 0.35                   # and much of them
+    for sheet in (flat, cylinder):
+        assert folds(sheet).sum() <= 0.001 * len(sheet)
+
+
+def test_the_detector_reports_thin_plate_rims_as_folds_on_heavy_noise_only():
+    """Parameters.fold_k: on a heavily noisy thin plate the clustering finds
+    no rim (its side wall is two scattered rows); the fold test does, as
+    edges with angle 0 (the surface turns back) and the fold test's k. On a
+    clean cloud it does not run."""
+    (plate, _, _), size, h = _noisy_sheets(0.9)
+    on, off = detect(plate), detect(plate, Parameters(fold_k=0))
+    assert off.is_feature.sum() < 0.1 * on.is_feature.sum()
+    folds = on.is_feature & ~off.is_feature
+    assert (on.kind[folds] == 1).all() and (on.angle[folds] == 0).all()
+    assert (on.k[folds] == Parameters().fold_k).all()
+    assert (shapes.distance_to_box_edges(plate[on.is_feature], size) <= 1.5 * h).mean() >= 0.95
+    clean, _ = shapes.random_box(20000, size, seed=1)
+    assert np.array_equal(detect(clean).is_feature, detect(clean, Parameters(fold_k=0)).is_feature)

@@ -1,0 +1,134 @@
+"""Folds: the rims of sheets thinner than the neighbourhood, on heavily noisy clouds.
+
+Our addition to the paper. The Gauss map (§3.2) holds lines, not vectors:
+n and −n are one line. So the top and the bottom of a plate give one
+cluster, and where the plate ends, the surface turns back on itself without
+a second cluster. When the plate is thick enough for its side wall to fill a
+neighbourhood's share of triangles, the side is that second cluster and the
+rims are ordinary edges. Under heavy noise it is not: the side wall of a
+plate two spacings thick is two rows of samples smeared by the noise, its
+triangles scatter, and the rims look flat. The noisy ABC model 7034 of the
+PCEDNet benchmark is such a plate (6.35 mm thick at 3.2 mm spacing, moved by
+0.4 spacings along the normal): the clustering finds none of its 574 sharp
+points.
+
+At a scale larger than the plate's thickness its rim is the boundary of a
+two-sheeted surface. Three measures over the ``k`` nearest neighbours find
+it without the triangles:
+
+- one-sided: the neighbours' centroid lies off the point, in the plane of
+  their least principal direction, by at least ``min_offset`` of their RMS
+  radius in that plane (0 inside a sheet, about 0.75 on the straight
+  border of a uniformly sampled one);
+- two sheets, by density: seen from that plane the neighbours lie twice as
+  densely as the point's own sheet does. The plane's density is
+  (k+1) / (2 (λ1 + λ2)), with λ the in-plane principal variances (a
+  uniform disc of radius R has λ1 + λ2 = R²/2); the sheet's is 6 / r6²,
+  with r6 the distance to the 6th nearest neighbour, which lies on the
+  same sheet while the sheets are more than about 1.5 spacings apart. One
+  sheet gives a ratio of 1, two give 2 (measured: 1.0 to 1.2 on noisy open
+  sheets up to a noise of 1.5 spacings, 1.8 to 2.0 on noisy plates two
+  spacings thick);
+- two sheets, by shape: the neighbours' distances from the plane have a low
+  kurtosis (fourth moment over the squared second): 3 for one sheet with
+  Gaussian noise, less for two sheets (1 for two exact ones). Uniform noise
+  also gives less (a ball's: 15/7), so this only backs the density, which
+  noise raises: the sheet's own nearest neighbours move apart.
+
+Each measure scatters from point to point, so the density ratio and the
+kurtosis are taken as their medians over the point's neighbours: the shape
+of the surface around it. Only all three together: one sheet's open border
+(a scan's edge) is one-sided but has one sheet; a plate's interior has two
+sheets but is not one-sided; a noisy box's 90° edge is not one-sided at
+this scale (measured: no point of Table 2's cube with a hole passes the
+offset at 0.8 to 2 % noise).
+
+Where it fails: when the noise reaches the plate's thickness, a plate and
+one thick noisy sheet are the same cloud. Measured on a noisy open sheet,
+20,000 uniform random samples, noise uniform in a ball of radius r
+spacings: no false fold at r = 0.9, 12 of its 1,010 border points at
+r = 1.5, a third of them at r = 2.
+
+It runs only on the heavily noisy clouds that core/noise.py projects. On an
+exact or mildly noisy cloud a curved open sheet also has a low kurtosis
+(the heights of a paraboloid over a disc are uniform, kurtosis 1.8), so its
+border would fire (measured: 239 points of SHREC'19 model 14, none sharp),
+and the Gauss map sees the plates' side walls there anyway (clean 7034:
+MCC 0.92).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: The own sheet's density is taken from the distance to this nearest neighbour.
+SHEET_RANK = 6
+#: Points per block: bounds the (block, k, 3) arrays and the time between ticks.
+BLOCK = 8192
+
+
+def _plane_moments(points: np.ndarray, nb: np.ndarray):
+    """For each row of ``nb`` (M, k+1) neighbour indices, nearest first and
+    the point itself first of all: its in-plane offset from the centroid
+    over the in-plane RMS radius, the density ratio (plane over own
+    sheet), and the kurtosis of the neighbours' distances from their
+    least-squares plane. Three (M,) arrays."""
+    q = points[nb]
+    centre = q.mean(axis=1)
+    x = q - centre[:, None, :]
+    var, vec = np.linalg.eigh(np.einsum("mki,mkj->mij", x, x) / nb.shape[1])
+    normal = vec[:, :, 0]
+    off = points[nb[:, 0]] - centre
+    off -= np.einsum("md,md->m", off, normal)[:, None] * normal
+    radius2 = var[:, 1] + var[:, 2]
+    offset = np.where(radius2 > 0, np.sqrt((off ** 2).sum(axis=1) / np.maximum(radius2, 1e-300)), 0.0)
+    h = np.einsum("mkd,md->mk", x, normal)
+    m2 = (h ** 2).mean(axis=1)
+    m4 = (h ** 4).mean(axis=1)
+    # A sheet without any spread across it (m2 = 0) is one exact plane: no fold.
+    kurtosis = np.where(m2 > 0, m4 / np.maximum(m2 ** 2, 1e-300), np.inf)
+    r6 = np.linalg.norm(q[:, SHEET_RANK] - q[:, 0], axis=1)
+    ratio = np.where(radius2 > 0, nb.shape[1] * r6 ** 2 / np.maximum(2 * radius2 * SHEET_RANK, 1e-300), 0.0)
+    return offset, ratio, kurtosis
+
+
+def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
+                min_density_ratio: float, max_kurtosis: float,
+                tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
+    """(N,) bool: the points on the rim of a two-sheeted surface.
+
+    points (N, 3), any unit (all measures are scale-free); tree: their
+    kd-tree; k: neighbours per point; min_offset: the one-sidedness needed
+    (in-plane centroid offset over RMS radius); min_density_ratio and
+    max_kurtosis: the two-sheet tests, on the medians over the point's
+    neighbours. tick: called with the fraction done between blocks.
+    """
+    n = len(points)
+    out = np.zeros(n, dtype=bool)
+    if k < SHEET_RANK or n < k + 1:
+        return out
+    offset = np.empty(n)
+    ratio = np.empty(n)
+    kurtosis = np.empty(n)
+    neighbours = np.empty((n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
+    for start in range(0, n, BLOCK):
+        if tick is not None:
+            tick(0.8 * start / n)
+        stop = min(start + BLOCK, n)
+        _, nb = tree.query(points[start:stop], k=k + 1, workers=-1)
+        # The tree returns the point itself first, except among exact copies,
+        # which the detector has removed before.
+        neighbours[start:stop] = nb
+        offset[start:stop], ratio[start:stop], kurtosis[start:stop] = _plane_moments(points, nb)
+    candidates = np.flatnonzero(offset >= min_offset)
+    for start in range(0, candidates.size, BLOCK):
+        if tick is not None:
+            tick(0.8 + 0.2 * start / candidates.size)
+        c = candidates[start:start + BLOCK]
+        around = neighbours[c]
+        out[c] = ((np.median(ratio[around], axis=1) >= min_density_ratio)
+                  & (np.median(kurtosis[around], axis=1) <= max_kurtosis))
+    return out
