@@ -128,10 +128,10 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     """The noise remedies of core/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes where the noise is
     heavy), their k neighbours (strided where the noise is high), ν(k)
-    at each k of the schedule ``nominal``, and the plain k nearest neighbours
-    of the projected points (None when the noise was not heavy)."""
+    at each k of the schedule ``nominal``, their plain k nearest neighbours,
+    and whether they were projected."""
     n = len(frame)
-    projected = None
+    projected = False
     heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)[params.k]
     known = {1: heavy}  # ν(k) of the plain kNN on these points: stride 1
@@ -140,8 +140,10 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # projection onto the local planes restores enough of them.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
         tree = prog.call(cKDTree, frame)
-        neighbours = projected = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+        projected = True
         known = None  # new points: measure again
+    plain = neighbours
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
                               params.noise_quantile, np.radians(params.noise_target_deg),
                               tick=prog.tick, known=known)
@@ -149,7 +151,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
     floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
                         params.noise_quantile, tick=prog.tick)
-    return frame, neighbours, floor, projected
+    return frame, neighbours, floor, plain, projected
 
 
 def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
@@ -213,7 +215,8 @@ def detect(points, params: Parameters = Parameters(),
                         np.radians(params.exact_line_deg), params.exact_line_share,
                         tick=prog.tick) >= params.exact_cloud_share
     nominal = params.levels()
-    projected = None
+    projected = False
+    plain = neighbours
     if exact:
         # No noise to measure: the paper's thresholds hold as they are, and
         # a small cluster of lines is a narrow face, not scattered noise.
@@ -221,8 +224,8 @@ def detect(points, params: Parameters = Parameters(),
         tests = dataclasses.replace(params, min_cluster_relative=params.min_cluster_relative_exact)
     else:
         raw = frame
-        frame, neighbours, floor, projected = _noise_floors(frame, tree, neighbours, nominal,
-                                                            params, prog)
+        frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
+                                                                   nominal, params, prog)
         tests = params
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
@@ -250,13 +253,14 @@ def detect(points, params: Parameters = Parameters(),
         prog.stage(0.95, 1.0)
         features, accepted = refine(cache, features, accepted, prog)
     filled = None
-    if projected is not None and params.noisy_gap_rounds > 0:
+    if not exact and params.gap_rounds > 0:
         detected = features
-        features = fill_gaps(frame, detected, projected, spacing, params.noisy_gap_distance,
-                             params.noisy_gap_support, params.noisy_gap_rounds, tick=prog.tick)
+        features = fill_gaps(frame, detected, plain, spacing, params.gap_distance,
+                             params.gap_support, params.gap_reach, params.gap_rounds,
+                             tick=prog.tick)
         filled = np.flatnonzero(features & ~detected)
     folds = None
-    if projected is not None and params.fold_k > 0:
+    if projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
         folds = fold_points(raw, tree, min(params.fold_k, n - 1), params.fold_min_offset,
@@ -272,7 +276,7 @@ def detect(points, params: Parameters = Parameters(),
     if filled is not None and filled.size:
         # A filled point takes the kind, angle and level of a detected one
         # beside it on the line; it was never accepted itself.
-        donors = _fill_donors(filled, detected, projected)
+        donors = _fill_donors(filled, detected, plain)
         features[filled[donors < 0]] = False
         source = everyone.copy()
         source[filled[donors >= 0]] = donors[donors >= 0]

@@ -1,24 +1,23 @@
-"""Filling the gaps of a feature line on a heavily noisy cloud.
+"""Filling the gaps of a feature line on a noisy cloud.
 
-Our addition to the paper. Under heavy noise (the clouds that
-``Parameters.heavy_noise_deg`` sends through the projection of
-core/noise.py) each point's test is decided by the noise as much as by the
-surface: along a feature the accepted points form a dotted line, and the
-points in its holes failed by chance, not because they lie off the feature.
-So a point is taken as well when its accepted neighbours form a line
-(one principal direction), it lies within ``distance`` local spacings of
-that line, and between their ends along it (so lines are not extended past
-their ends). Repeated a few rounds, a hole closes from both sides.
+Our addition to the paper. On a noisy cloud each point's test is decided by
+the noise as much as by the surface: along a feature the accepted points
+form a dotted line, and the points in its holes failed by chance, not
+because they lie off the feature. So a point is taken as well when its
+accepted neighbours form a line (one principal direction), it lies within
+``distance`` local spacings of that line, between their ends along it (so
+lines are not extended past their ends), and near one of them. Repeated a few rounds, a hole closes from both
+sides.
 
-Measured on the noisy ABC set of the PCEDNet benchmark (README, Results):
-mean MCC 0.332 without, 0.360 with (0.379 with the refinement rules added
-after it), each of the three models with any detection up by 0.02 to 0.06. It is not used on clean or mildly noisy
-clouds, where a hole in the detections is a stretch where no sample lies
-close enough to the feature (the ABC labels have the same holes), and
-filling it only adds points beside the line: run on every cloud, a first
-version took the clean ABC mean from 0.79 to 0.76 and SHREC's from 0.43 to
-0.47, a trade of one labelling convention for another, not a better
-detector.
+It runs on every cloud that is not exact (Parameters.exact_line_deg).
+Measured on the PCEDNet benchmark (README, Results): SHREC mean MCC 0.480
+without, 0.505 with; noisy ABC 0.332 without, 0.360 with (before the
+refinement rules and the folds); the clean ABC set 0.829 / 0.831, its
+four curved, inexact parts included.  A first version without the bound on
+the reach took points midway between two parallel lines (ABC model 7022:
+precision 1.00 to 0.72) and the ABC mean to 0.807. Exact clouds keep their
+holes: there no sample lies close enough to the feature (the ABC labels
+have the same holes), and filling them only adds points beside the line.
 """
 
 from __future__ import annotations
@@ -31,15 +30,18 @@ LINE_RATIO = 0.2
 
 
 def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
-              spacing: np.ndarray, distance: float, support: int,
+              spacing: np.ndarray, distance: float, support: int, reach: float,
               rounds: int, tick=None) -> np.ndarray:
     """(N,) bool: ``features`` with the gaps of its lines filled.
 
     points (N, 3); features (N,) bool; neighbours (N, K) int, each row the K
     nearest other points; spacing (N,) the local sample spacing; distance:
     how far from the line of its accepted neighbours a point may lie, in
-    spacings; support: how many accepted neighbours it needs; rounds: how
-    many times to repeat. tick: called between rounds.
+    spacings; support: how many accepted neighbours it needs; reach: how
+    far, in local spacings, its nearest accepted neighbour may be (a hole
+    closes from its ends, a round at a time; nothing is taken midway
+    between two parallel lines, whose detections also form "a line" across
+    them); rounds: how many times to repeat. tick: called between rounds.
     """
     out = features.copy()
     for _ in range(rounds):
@@ -63,7 +65,9 @@ def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
         ts = np.einsum("qkd,qd->qk", pos - centre[:, None, :], direction)
         lo = np.where(m > 0, ts, np.inf).min(axis=1)
         hi = np.where(m > 0, ts, -np.inf).max(axis=1)
-        add = q[line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])]
+        gap = np.where(m > 0, np.linalg.norm(pos - points[q][:, None, :], axis=2), np.inf)
+        near = gap.min(axis=1) <= reach * spacing[q]
+        add = q[near & line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])]
         if not add.size:
             break
         out[add] = True

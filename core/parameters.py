@@ -157,21 +157,33 @@ class Parameters:
     #: are untouched.
     heavy_noise_deg: float = 20.0
     denoise_k: int = 16
-    #: On such heavily noisy clouds the detections' gaps along a line are
-    #: filled (core/gap_fill.py): a point within ``noisy_gap_distance`` local
-    #: spacings of the line of at least ``noisy_gap_support`` detected
-    #: neighbours, between their ends, is taken too; ``noisy_gap_rounds``
-    #: rounds (0: off). Our addition. Measured on the noisy ABC set (mean
-    #: MCC 0.332 without): 0.351, 0.358, 0.360, 0.359 and 0.347 at 0.25,
-    #: 0.3, 0.35, 0.4 and 0.5 spacings; support 2 or 4 and 6 rounds change it
-    #: by 0.005 at most.
-    noisy_gap_distance: float = 0.35
-    noisy_gap_support: int = 3
-    noisy_gap_rounds: int = 3
-    #: On such heavily noisy clouds, the rims of sheets thinner than the
-    #: neighbourhood are found as well (core/folds.py): the Gauss map holds
-    #: lines, so a plate's two sides are one cluster, and its rim, whose side
-    #: wall the noise scatters, looks flat. Over its ``fold_k`` nearest
+    #: On every cloud that is not exact (see ``exact_line_deg``) the
+    #: detections' gaps along a line are filled (core/gap_fill.py): a point
+    #: within ``gap_distance`` local spacings of the line of at least
+    #: ``gap_support`` detected neighbours, between their ends, and within
+    #: ``gap_reach`` spacings of one of them, is taken too; ``gap_rounds``
+    #: rounds (0: off). Our addition: on a noisy cloud each point's test is
+    #: decided by the noise as much as by the surface, and a line's
+    #: detections come out dotted. Measured on the PCEDNet sets, mean MCC
+    #: without / with: SHREC 0.480 / 0.507; clean ABC 0.829 / 0.829 (its
+    #: four curved, inexact parts); noisy ABC 0.332 / 0.360 (before the
+    #: refinement rules and the folds). Without the reach, points midway
+    #: between two parallel lines 6 spacings apart were taken (ABC 7022:
+    #: 130 of them, precision 1.00 to 0.72; ABC mean 0.807); a reach of 2
+    #: spacings still took 48 (0.818), 1.5 none. The distance: 0.25 / 0.3 /
+    #: 0.35 / 0.4 / 0.5 spacings gave noisy ABC 0.351 / 0.358 / 0.360 /
+    #: 0.359 / 0.347; support 2 or 4 and 6 rounds change it by 0.005 at most.
+    #: Exact clouds keep their holes: there no sample lies close enough to
+    #: the feature (the ABC labels have the same holes).
+    gap_distance: float = 0.35
+    gap_support: int = 3
+    gap_reach: float = 1.5
+    gap_rounds: int = 3
+    #: On heavily noisy clouds (those projected, see ``heavy_noise_deg``)
+    #: the rims of sheets thinner than the neighbourhood are found as well
+    #: (core/folds.py): the Gauss map holds lines, so a plate's two sides
+    #: are one cluster, and its rim, whose side wall the noise scatters,
+    #: looks flat. Over its ``fold_k`` nearest
     #: neighbours a point is on such a rim when their centroid lies off it in
     #: their plane by at least ``fold_min_offset`` of their RMS radius there
     #: (0 inside a sheet, 0.75 on a straight border), and, as medians over
@@ -247,6 +259,11 @@ class Parameters:
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
+        if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0
+                and isinstance(self.gap_support, int) and self.gap_support >= 1
+                and isinstance(self.gap_rounds, int) and self.gap_rounds >= 0):
+            raise ValueError("gap_distance and gap_reach must be >= 0, gap_support a whole "
+                             "number >= 1 and gap_rounds one >= 0")
         if not (isinstance(self.fold_k, int) and (self.fold_k == 0 or 6 <= self.fold_k <= 256)):
             raise ValueError(f"fold_k must be 0 (off) or a whole number from 6 to 256, not {self.fold_k}")
         if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0

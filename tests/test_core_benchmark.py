@@ -38,12 +38,11 @@ def test_abc_mean_mcc_beats_every_published_method():
     assert mean >= 0.82
 
 
-def test_shrec_mean_mcc_does_not_regress():
-    # Target 0.50 (published best 0.52) is not reached yet; this guards what
-    # is (0.480).
+def test_shrec_mean_mcc_reaches_the_target():
+    # Target 0.50 (published best 0.52); reached: 0.507.
     mean, rows = _mean_mcc("shrec")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.47
+    assert mean >= 0.50
 
 
 def test_noisy_abc_mean_mcc_reaches_the_target():
@@ -51,6 +50,22 @@ def test_noisy_abc_mean_mcc_reaches_the_target():
     mean, rows = _mean_mcc("abc_noise")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.50
+
+
+def test_gap_fill_takes_nothing_between_parallel_edges():
+    """Parameters.gap_reach: ABC model 7022 is an inexact (curved) part whose
+    sharp edges come out whole, one row each. Seen from midway, the ends of
+    two parallel edges 6 spacings apart form "a line" across them; without
+    the reach the filling took 130 points there (precision 1.00 to 0.72)."""
+    src = shared_path("pcednet", "abc", "GT", "7022.ply")
+    if not os.path.exists(src):
+        pytest.skip(f"{src} is absent")
+    points, truth = read_points(src), sharp_labels(src)
+    on = detect(points).is_feature
+    assert np.array_equal(on, detect(points, Parameters(gap_rounds=0)).is_feature)
+    assert truth[on].mean() >= 0.99
+    loose = detect(points, Parameters(gap_reach=1e9)).is_feature
+    assert (loose & ~on).sum() >= 50                                # what the reach prevents
 
 
 def test_the_detector_sees_neither_normals_nor_colours(tmp_path):
