@@ -6,14 +6,14 @@ form a dotted line, and the points in its holes failed by chance, not
 because they lie off the feature. So a point is taken as well when its
 accepted neighbours form a line (one principal direction), it lies within
 ``distance`` local spacings of that line, between their ends along it (so
-lines are not extended past their ends), and near one of them. Repeated a few rounds, a hole closes from both
-sides.
+lines are not extended past their ends), and near one of them. Repeated a
+few rounds, a hole closes from both sides.
 
 It runs on every cloud that is not exact (Parameters.exact_line_deg).
 Measured on the PCEDNet benchmark (README, Results): SHREC mean MCC 0.480
-without, 0.505 with; noisy ABC 0.332 without, 0.360 with (before the
-refinement rules and the folds); the clean ABC set 0.829 / 0.831, its
-four curved, inexact parts included.  A first version without the bound on
+without, 0.507 with; noisy ABC 0.332 without, 0.360 with (before the
+refinement rules and the folds); the clean ABC set 0.829 either way, its
+four curved, inexact parts included. A first version without the bound on
 the reach took points midway between two parallel lines (ABC model 7022:
 precision 1.00 to 0.72) and the ABC mean to 0.807. Exact clouds keep their
 holes: there no sample lies close enough to the feature (the ABC labels

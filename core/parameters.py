@@ -183,20 +183,23 @@ class Parameters:
     #: the rims of sheets thinner than the neighbourhood are found as well
     #: (core/folds.py): the Gauss map holds lines, so a plate's two sides
     #: are one cluster, and its rim, whose side wall the noise scatters,
-    #: looks flat. Over its ``fold_k`` nearest
-    #: neighbours a point is on such a rim when their centroid lies off it in
-    #: their plane by at least ``fold_min_offset`` of their RMS radius there
-    #: (0 inside a sheet, 0.75 on a straight border), and, as medians over
-    #: its neighbours, they lie at least ``fold_min_density_ratio`` times as
-    #: densely in that plane as on the point's own sheet (one sheet: 1, two:
-    #: 2) with a kurtosis of their distances from the plane of at most
-    #: ``fold_max_kurtosis`` (one sheet with Gaussian noise: 3). Our
-    #: addition. Measured on the noisy PCEDNet plate 7034 (MCC 0 without):
-    #: k 40 / 60 / 80 gave 0.40 / 0.61 / 0.58, offset 0.3 / 0.5 at k = 60
-    #: gave 0.53 / 0.48; density ratio 1.5 / 1.6 / 1.7 with the kurtosis
-    #: at 2.5: 0.64 / 0.63 / 0.61, but 1.5 lets 19 % of the border of one
-    #: noisy open sheet (noise 1.5 spacings) through, 1.7 lets 1 %. 0 turns
-    #: it off; otherwise at least 6.
+    #: looks flat. Over its ``fold_k`` nearest neighbours a point is on such
+    #: a rim when their centroid lies off it in their plane by at least
+    #: ``fold_min_offset`` of their RMS radius there (0 inside a sheet, 0.75
+    #: on a straight border), and, as medians over its neighbours, they lie
+    #: at least ``fold_min_density_ratio`` times as densely in that plane as
+    #: on the point's own sheet (one sheet: 1, two: 2) with a kurtosis of
+    #: their distances from the plane of at most ``fold_max_kurtosis`` (one
+    #: sheet with Gaussian noise: 3). Our addition. Measured with the fold
+    #: test alone on the noisy PCEDNet plate 7034 (MCC 0 without), one
+    #: value changed at a time: k 40 / 60 / 80 gave 0.36 / 0.61 / 0.61;
+    #: offset 0.3 / 0.4 / 0.5 gave 0.55 / 0.61 / 0.48; density ratio 1.5 /
+    #: 1.6 / 1.7 / 1.8 gave 0.64 / 0.63 / 0.61 / 0.55, but 1.5 lets 19 % of
+    #: the border of a noisy open sheet (noise 1.5 spacings) through, 1.7
+    #: 1 %; kurtosis 2.2 / 2.5 / no bound gave 0.53 / 0.61 / 0.61, and
+    #: without it an open sheet with Gaussian noise of 2 spacings fires on
+    #: 13 % of its border, against 2 % at 2.5. 0 turns it off; otherwise at
+    #: least 6.
     fold_k: int = 60
     fold_min_offset: float = 0.4
     fold_min_density_ratio: float = 1.7
