@@ -46,7 +46,7 @@ def test_shrec_mean_mcc_reaches_the_target():
 
 
 def test_noisy_abc_mean_mcc_reaches_the_target():
-    # Target 0.40 (published best 0.42); reached: 0.530.
+    # Target 0.40 (published best 0.42); reached: 0.532.
     mean, rows = _mean_mcc("abc_noise")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.50
