@@ -39,9 +39,11 @@ class DetectionResult:
     """Per point, in input order (N = number of input points):
 
     is_feature: (N,) bool; kind: (N,) int8, 0 none, 1 edge, 2 corner;
-    angle: (N,) float32 dihedral angle in degrees, 180 where no feature;
+    angle: (N,) float32 dihedral angle in degrees, 180 where no feature and
+    0 on a fold (a thin sheet's rim, core/folds.py);
     k: (N,) int16 and sigma: (N,) float32, the neighbourhood size and
-    sensitivity at which each feature was accepted (0 where no feature);
+    sensitivity at which each feature was accepted (0 where no feature; a
+    fold reports the fold test's k and the first level's σ);
     seconds: the wall time of the run.
     """
     is_feature: np.ndarray

@@ -4,7 +4,7 @@ Main thread only (bpy data is never touched from the worker). The results:
 
 - point attributes ``sharp_feature`` (BOOLEAN), ``sharp_kind`` (INT8: 0 none,
   1 edge, 2 corner) and ``sharp_angle`` (FLOAT, dihedral angle in degrees,
-  180 where no feature);
+  180 where no feature, 0 on a fold);
 - on meshes, the vertex group ``SharpFeatures`` (weight 1.0 on the features);
 - the run's summary as the data's custom property ``sharp_features_summary``.
 
