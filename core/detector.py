@@ -262,10 +262,11 @@ def detect(points, params: Parameters = Parameters(),
                              tick=prog.tick)
         filled = np.flatnonzero(features & ~detected)
     folds = None
+    fold_k = min(params.fold_k, n - 1)
     if projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
-        folds = fold_points(raw, tree, min(params.fold_k, n - 1), params.fold_min_offset,
+        folds = fold_points(raw, tree, fold_k, params.fold_min_offset,
                             params.fold_min_density_ratio, params.fold_max_kurtosis,
                             tick=prog.tick) & ~features
         features = features | folds
@@ -290,9 +291,9 @@ def detect(points, params: Parameters = Parameters(),
         # The surface turns back on itself there (angle 0). The clustering
         # never accepted these points: they report the fold test's k and
         # the first level's σ.
-        kind[folds] = 1
+        kind[folds] = KIND_EDGE
         angle[folds] = 0.0
-        k_used[folds] = min(params.fold_k, n - 1)
+        k_used[folds] = fold_k
         sigma_used[folds] = sig[0]
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
