@@ -74,7 +74,29 @@ def main() -> int:
         for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12))):
             _row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense, count,
                  params)
+        _nhrep_places(points, np.unique(segments), base + ".yml")
     return 0
+
+
+def _nhrep_places(points, truth, yml):
+    """The NH-Rep figures by place. The part's two beads each hold a
+    channel, a sharp circle smaller than one spacing; the truth is split by
+    the distance to the nearest channel's axis: inside the channel (under 1
+    spacing), on the bead around it (1 to 2 spacings) and elsewhere."""
+    result = detect(points)
+    lines = lines_from_result(points, result)
+    h = lines.spacing
+    channels = [c for c in curve_truth.abc_circles(yml) if c["sharp"] and c["radius"] < h]
+    r = curve_truth.distance_to_axes(points[truth], channels) / h
+    print()
+    print("| NH-Rep place | true feature points | found | coverage |")
+    print("|---|---|---|---|")
+    for name, inside in (("in a bead's channel (under 1 spacing from its axis)", r < 1),
+                         ("on a bead (1 to 2 spacings)", (r >= 1) & (r < 2)),
+                         ("elsewhere", r >= 2)):
+        cov = coverage(points[truth[inside]], lines.polylines(), TOL * h)
+        print(f"| {name} | {int(inside.sum())} | {result.is_feature[truth[inside]].mean():.3f} "
+              f"| {cov:.3f} |", flush=True)
 
 
 if __name__ == "__main__":

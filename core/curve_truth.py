@@ -39,6 +39,48 @@ def abc_curves(yml_path: str) -> list[tuple[bool, np.ndarray]]:
     return list(zip(sharp, indices))
 
 
+_VECTOR = r"\[([^\]]*)\]"
+
+
+def abc_circles(yml_path: str) -> list[dict]:
+    """The Circle curves of an ABC yml (block or flow style): per curve a dict with
+    ``location`` (3,), ``axis`` (3,) unit (the yml's z_axis), ``radius`` and
+    ``sharp``, in the mesh's unit. Their geometry is valid even where the
+    NH-Rep yml's vert_indices are not (../shared/data/SOURCES.md)."""
+    with open(yml_path, encoding="utf-8") as f:
+        text = _curves_text(f.read())
+    out = []
+    # Block style (ABC's own files) puts each curve on a top-level "- "
+    # item; flow style (NH-Rep's) in braces.
+    block = re.split(r"^- ", text, flags=re.M)
+    for chunk in (block[1:] if len(block) > 1 else text.split("{")[1:]):
+        if not re.search(r"\btype:\s*Circle\b", chunk):
+            continue
+        location = re.search(r"\blocation:\s*" + _VECTOR, chunk)
+        axis = re.search(r"\bz_axis:\s*" + _VECTOR, chunk)
+        radius = re.search(r"\bradius:\s*([-+0-9.eE]+)", chunk)
+        sharp = _SHARP.search(chunk)
+        if not (location and axis and radius and sharp):
+            raise ValueError(f"{yml_path}: a Circle curve without location, z_axis, radius or sharp")
+        a = np.array([float(v) for v in axis.group(1).split(",")])
+        out.append({"location": np.array([float(v) for v in location.group(1).split(",")]),
+                    "axis": a / np.linalg.norm(a), "radius": float(radius.group(1)),
+                    "sharp": sharp.group(1) == "true"})
+    return out
+
+
+def distance_to_axes(points: np.ndarray, circles: list[dict]) -> np.ndarray:
+    """(N,) each point's distance to the nearest of the circles' axes (the
+    lines through their centres along their normals); +inf for none."""
+    p = np.asarray(points, dtype=np.float64)
+    best = np.full(len(p), np.inf)
+    for c in circles:
+        r = p - c["location"]
+        along = r @ c["axis"]
+        best = np.minimum(best, np.linalg.norm(r - along[:, None] * c["axis"], axis=1))
+    return best
+
+
 def sharp_curve_count(yml_path: str) -> int:
     """The number of curves with ``sharp: true`` in an ABC (or NH-Rep) yml."""
     with open(yml_path, encoding="utf-8") as f:

@@ -109,6 +109,12 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
                                               params.max_clusters + 1,
                                               params.min_cluster_relative)
     out = np.arange(sel.start, sel.stop)[todo]
+    if params.one_face_residual > 0:
+        one = np.flatnonzero(count == 1)
+        if one.size:
+            progress.tick()
+            _one_face_split(points, nbr[one], centres[one], spacing, labels[one], valid[one],
+                            top[one], top_ok[one], out[one], k, sigma, params, result)
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
     if not h.size:
         return
@@ -142,3 +148,45 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
         angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
         distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
+
+
+def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
+                    params: Parameters, result: TestResult) -> None:
+    """The points whose Gauss map holds one face only, tested for a second
+    face among the neighbours off that face's plane. Our addition, for exact
+    clouds sampled irregularly (``Parameters.one_face_residual``).
+
+    A sample a fraction of a spacing beside an edge sees its own face as one
+    tight cluster, but the triangles it spans with the other face's samples
+    are tilted by its offset from that face's plane, so their lines smear and
+    no second cluster forms (on a box sampled uniformly at random, 16 % of the
+    samples within half a spacing of an edge). Here the neighbours further
+    than ``one_face_residual`` local spacings from the plane of the one face
+    are taken as a second face, and the point is an edge when the two faces
+    pass the same tests as Gauss-map faces: spread in two directions, each
+    with the other on one side, their line within ``max_edge_distance`` of
+    the point, ``min_split_gain``, and normals more than
+    ``edge_min_angle_factor``·σ apart. Writes into ``result`` at ``out``.
+    """
+    offsets = points[nbr] - points[centres][:, None, :]                     # (B, k, 3)
+    votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k)
+    member, normal, offset, usable = face_planes(offsets, votes, top_ok[:, :1], 2)
+    h = spacing[centres]
+    off_plane = np.abs(np.einsum("bkd,bd->bk", offsets, normal[:, 0]) - offset[:, :1]) \
+        > params.one_face_residual * h[:, None]
+    # Votes as face_votes gives them: 2 marks a member of a face.
+    two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
+    faces = np.repeat(usable, 2, axis=1) & face_extent_ok(offsets, two, 2, params.min_face_extent)
+    member, normal, offset, usable = face_planes(offsets, two, faces, 2)
+    usable &= face_one_sided(offsets, two, normal, usable, 2, params.max_face_mix)
+    hit = usable.all(axis=1)
+    hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * h
+    if params.min_split_gain > 0:
+        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
+    hit &= distinct_face_mask(normal, usable, params.edge_min_angle_factor * sigma).sum(axis=1) >= 2
+    if not hit.any():
+        return
+    g = np.flatnonzero(hit)
+    result.is_feature[out[g]] = True
+    result.kind[out[g]] = KIND_EDGE
+    result.angle[out[g]] = dihedral_angles(offsets[g], normal[g], usable[g], two[g])

@@ -155,6 +155,8 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(min_cluster_relative_exact=1.5).validated()
     with pytest.raises(ValueError, match="edge_min_angle_factor"):
         Parameters(edge_min_angle_factor=-1.0).validated()
+    with pytest.raises(ValueError, match="one_face_residual"):
+        Parameters(one_face_residual=-0.1).validated()
     with pytest.raises(ValueError, match="fold_k"):
         Parameters(fold_k=3).validated()
     # The adaptive bounds do not apply to the global method.
@@ -281,6 +283,50 @@ def test_every_feature_on_an_irregular_box_gets_an_angle():
     edges = result.is_feature & (result.kind == 1)
     assert (result.angle[result.is_feature] < 180).all()
     assert abs(np.median(result.angle[edges]) - 90) < 10
+
+
+def test_one_face_split_finds_edge_samples_whose_other_face_smears():
+    """On a box sampled uniformly at random, a sample a fraction of a spacing
+    beside an edge sees only its own face as a cluster (feature_test.
+    _one_face_split). Pooled over three samplings, the test lifts the recall
+    of the samples within half a spacing of an edge (measured 0.727 / 0.757 /
+    0.701 without, 0.846 / 0.822 / 0.845 with); the points it adds lie on
+    the edges, at their true 90°."""
+    from scipy.spatial import cKDTree
+    found, found_without, added, near, angles = 0, 0, 0, 0, []
+    truths = 0
+    for seed in (0, 1, 2):
+        points, truth = shapes.random_box(20000, seed=seed)
+        h = np.median(cKDTree(points).query(points, 2)[0][:, 1])
+        d = shapes.distance_to_box_edges(points)
+        result = detect(points)
+        without = detect(points, Parameters(one_face_residual=0.0)).is_feature
+        new = result.is_feature & ~without
+        truths += truth.sum()
+        found += (result.is_feature & truth).sum()
+        found_without += (without & truth).sum()
+        added += new.sum()
+        near += (d[new] < 1.5 * h).sum()
+        angles.append(result.angle[new & (result.kind == 1)])
+    assert found / truths >= 0.8
+    assert found_without / truths <= 0.77
+    assert added >= 300 and near / added >= 0.93
+    assert abs(np.median(np.concatenate(angles)) - 90) < 5
+
+
+def test_one_face_split_leaves_fillets_and_noisy_clouds_alone():
+    """Fillets of 9 spacings meet their faces tangentially: the one-face test
+    adds nothing there (nor does the rest of the detector at 13 spacings).
+    On a noisy cloud the detector turns the test off."""
+    from testdata import rounded_slab
+    for radius in (0.1, 0.15):
+        points = rounded_slab(30000, radius)
+        with_test = detect(points).is_feature
+        assert np.array_equal(with_test, detect(points, Parameters(one_face_residual=0.0)).is_feature)
+    assert not detect(rounded_slab(30000, 0.15)).is_feature.any()
+    noisy = shapes.jitter(shapes.random_box(20000, seed=0)[0], 0.3, seed=0)
+    assert np.array_equal(detect(noisy).is_feature,
+                          detect(noisy, Parameters(one_face_residual=0.0)).is_feature)
 
 
 def _noisy_sheets(noise_spacings: float, seed: int = 1):

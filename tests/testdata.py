@@ -38,3 +38,31 @@ def scipy_clusters(lines, valid, sigma):
     d = line_distances(lines[None], valid[None])[0][np.ix_(valid, valid)]
     np.fill_diagonal(d, 0.0)
     return fcluster(linkage(squareform(d, checks=False), "average"), sigma, "distance")
+
+
+def rounded_slab(n: int, radius: float, width: float = 2.0, height: float = 1.0,
+                 length: float = 3.0, seed: int = 1):
+    """(n, 3) samples, uniform at random, of a rectangular tube (width ×
+    height, open along z over ``length``) whose four long edges are rounded
+    with ``radius``: fillets that meet their faces tangentially."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    straight = [width - 2 * radius, height - 2 * radius] * 2
+    arc = np.pi / 2 * radius
+    starts = [(-width / 2 + radius, -height / 2), (width / 2, -height / 2 + radius),
+              (width / 2 - radius, height / 2), (-width / 2, height / 2 - radius)]
+    directions = [(1, 0), (0, 1), (-1, 0), (0, -1)]
+    centres = [(width / 2 - radius, -height / 2 + radius), (width / 2 - radius, height / 2 - radius),
+               (-width / 2 + radius, height / 2 - radius), (-width / 2 + radius, -height / 2 + radius)]
+    s = rng.random(n) * (sum(straight) + 4 * arc)     # arc length round the section
+    xy = np.zeros((n, 2))
+    start = 0.0
+    for side in range(4):
+        on = (s >= start) & (s < start + straight[side])
+        xy[on] = np.array(starts[side]) + (s[on] - start)[:, None] * np.array(directions[side])
+        start += straight[side]
+        on = (s >= start) & (s < start + arc)
+        a = -np.pi / 2 + side * np.pi / 2 + (s[on] - start) / radius
+        xy[on] = np.array(centres[side]) + radius * np.c_[np.cos(a), np.sin(a)]
+        start += arc
+    return np.c_[xy, (rng.random(n) - 0.5) * length]
