@@ -22,14 +22,21 @@ of the cloud's sample spacing h (so every default is scale-free):
 6. **Junctions.** Chains shorter than ``junction_length`` h between two
    junctions (one corner smeared over several nodes) are contracted into one
    node, so a corner is the shared end of the lines meeting there.
-7. **Lines.** The graph is cut at every node of degree other than 2 and
-   where a chain turns by more than ``split_angle_deg``; each piece is a
-   polyline, closed when it is a cycle. Pieces shorter than ``min_length`` h
-   that touch nothing are dropped. A corner node that two branches pass
-   through straight is not cut: on irregular samples the detector marks
-   stray corner points along edges (a uniformly sampled box: 14 to 18
-   corner nodes for its 8 corners), and cutting there broke one edge into
-   several lines.
+7. **Lines.** The graph is cut at every node of degree other than 2 (of
+   two short chains between the same two nodes, a loop two bridges made,
+   only the shorter is kept first) and where a chain turns by more than
+   ``split_angle_deg``; each piece is a polyline, closed when it is a
+   cycle. Pieces whose free ends lie within ``gap`` h and face each other
+   (the segment between them within ``gap_angle_deg`` of both ends'
+   directions over ``turn_span`` h) are joined end to end: step 5 looks
+   from a node over a 2 h tangent, which on sparse detections leaves a line
+   in pieces (random boxes, seeds 3–8 and two shapes: 15.5 lines for 12
+   edges on average, 13.2 with the joining). Pieces shorter than
+   ``min_length`` h that touch nothing are dropped. A corner node that two
+   branches pass through straight is not cut: on irregular samples the
+   detector marks stray corner points along edges (a uniformly sampled box:
+   14 to 18 corner nodes for its 8 corners), and cutting there broke one
+   edge into several lines.
 8. **Smoothing.** ``smooth_iterations`` steps of Laplacian smoothing with
    fixed ends; no vertex moves further than ``smooth_tolerance`` h from its
    node, so the lines stay on the feature (the node is the mean of feature
@@ -143,8 +150,11 @@ def feature_lines(points, is_feature, kind, params: LineParameters = LineParamet
                                                     params.junction_length * h)
     prog.stage(0.8, 1.0)
     chains = _chains(len(nodes), edges)
+    chains = _chains(len(nodes), _edges_of(_drop_parallel(chains, nodes, params.gap * h)))
     chains = _split_turns(chains, nodes, np.radians(params.split_angle_deg),
                           params.turn_span * h)
+    chains = _join_collinear(chains, nodes, params.gap * h, np.radians(params.gap_angle_deg),
+                             params.turn_span * h)
     chains = _drop_short(chains, nodes, params.min_length * h)
     prog.tick(0.5)
     vertices, lines = _compact(nodes, chains)
@@ -486,6 +496,104 @@ def _split_turns(chains, nodes, max_turn, span) -> list:
             if t > s:
                 out.append(c[s:t + 1])
     return out
+
+
+def _drop_parallel(chains, nodes, length) -> list:
+    """Of two or more open chains shorter than ``length`` between the same two
+    nodes (a small loop that two bridges made beside one another), keep the
+    shortest: they are one stretch of feature."""
+    best = {}
+    for i, c in enumerate(chains):
+        if c[0] == c[-1] or len(c) < 2:
+            continue
+        size = _chain_length(nodes, c)
+        if size >= length:
+            continue
+        key = (min(c[0], c[-1]), max(c[0], c[-1]))
+        best.setdefault(key, []).append((size, i))
+    drop = {i for group in best.values() if len(group) > 1 for _, i in sorted(group)[1:]}
+    return [c for i, c in enumerate(chains) if i not in drop]
+
+
+def _end_direction(nodes, chain, span) -> np.ndarray:
+    """Unit outward direction at chain[0], over ``span`` of arc (or over the
+    whole chain's principal axis when it is shorter); zero if undefined."""
+    pts = nodes[chain]
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    if arc[-1] >= span:
+        v = pts[0] - pts[int(np.searchsorted(arc, span))]
+    else:
+        centred = pts - pts.mean(axis=0)
+        axis = np.linalg.eigh(centred.T @ centred)[1][:, 2]
+        v = axis * np.sign(axis @ (pts[0] - pts.mean(axis=0)) or 1.0)
+    norm = np.linalg.norm(v)
+    return v / norm if norm > 0 else np.zeros(3)
+
+
+def _join_collinear(chains, nodes, gap, max_angle, span) -> list:
+    """Join open chains end to end where two free ends (each the end of one
+    chain only) lie within ``gap`` and face each other: the segment between
+    them within ``max_angle`` of both ends' outward directions (over ``span``
+    of arc). The graph's bridges (step 5) look from node to node over a short
+    tangent; on sparse detections a line then stays in pieces whose ends
+    face each other across a few spacings. Nearest pairs first; a chain
+    whose two ends meet becomes closed (if longer than 3 × gap)."""
+    open_ = [i for i, c in enumerate(chains) if c[0] != c[-1]]
+    if not open_:
+        return chains
+    # How many chain ends and inner vertices each node is: 1 is a free end.
+    uses = np.bincount(np.concatenate([np.r_[c[0], c[1:-1], c[-1]] if c[0] != c[-1] else c[:-1]
+                                       for c in chains]), minlength=len(nodes))
+    ends, owner, direction = [], [], []
+    for i in open_:
+        c = chains[i]
+        for node, chain in ((c[0], c), (c[-1], c[::-1])):
+            if uses[node] == 1:
+                ends.append(node)
+                owner.append(i)
+                direction.append(_end_direction(nodes, chain, span))
+    if len(ends) < 2:
+        return chains
+    ends = np.array(ends)
+    direction = np.array(direction)
+    pairs = cKDTree(nodes[ends]).query_pairs(gap, output_type="ndarray")
+    cos_max = np.cos(max_angle)
+    proposals = []
+    for a, b in pairs:
+        v = nodes[ends[b]] - nodes[ends[a]]
+        dist = np.linalg.norm(v)
+        if dist == 0:
+            continue
+        u = v / dist
+        if direction[a] @ u < cos_max or direction[b] @ -u < cos_max:
+            continue
+        proposals.append((dist, a, b))
+    if not proposals:
+        return chains
+    current = {i: chains[i] for i in range(len(chains))}
+    chain_of = {int(ends[j]): owner[j] for j in range(len(ends))}
+    for _, a, b in sorted(proposals):
+        na, nb = int(ends[a]), int(ends[b])
+        if na not in chain_of or nb not in chain_of:
+            continue
+        ia, ib = chain_of[na], chain_of[nb]
+        ca, cb = current[ia], current[ib]
+        if ia == ib:
+            # Both ends of one line (perhaps joined here already): a loop,
+            # unless the line is too short to go round one.
+            if _chain_length(nodes, ca) > 3 * gap:
+                del chain_of[na], chain_of[nb]
+                current[ia] = np.append(ca, ca[0]) if ca[-1] == na else np.append(ca[::-1], ca[-1])
+            continue
+        del chain_of[na], chain_of[nb]
+        ca = ca if ca[-1] == na else ca[::-1]
+        cb = cb if cb[0] == nb else cb[::-1]
+        current[ia] = np.concatenate([ca, cb])
+        del current[ib]
+        far = int(current[ia][-1])
+        if far in chain_of:
+            chain_of[far] = ia
+    return [current[i] for i in sorted(current)]
 
 
 def _drop_short(chains, nodes, length) -> list:

@@ -40,6 +40,8 @@ class LineParameters:
     #: 0.947 to 0.896).
     gap: float = 10.0
     #: ... when the gap lies within this angle (degrees) of the end's tangent.
+    #: The same two bounds join the finished pieces whose free ends face
+    #: each other (step 7).
     gap_angle_deg: float = 35.0
     #: Chains shorter than this between two junctions are contracted (step 6).
     junction_length: float = 3.0

@@ -83,17 +83,64 @@ def test_planes_45_to_140_degrees_give_one_line():
 
 def test_randomly_sampled_box_gives_few_lines_on_its_edges():
     """Uniform random samples, as a scan gives, not the paper's grid: few
-    samples lie on an edge, so the detections along it leave gaps of up to
-    10 to 15 spacings and stray corner points. The lines must still follow
-    the 12 edges, at most twice as many as edges (issue 7's bound); with
-    the old 6-spacing gap and corner cuts this box gave 32 lines, now 15."""
+    samples lie on an edge, so the detections along it leave gaps and stray
+    corner points. The lines must still follow the 12 edges, at most twice
+    as many as edges (issue 7's bound); with the old 6-spacing gap and
+    corner cuts this box gave 32 lines, then 15, and 12 since pieces whose
+    free ends face each other are joined."""
     points, truth = shapes.random_box(20000, seed=0)
     _, fl = _lines(points)
     h = fl.spacing
     print(fl.summary())
-    assert len(fl.lines) <= 24
-    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.9
+    assert len(fl.lines) <= 14
+    assert coverage(points[truth], fl.polylines(), TOL * h) >= 0.95
     assert precision(fl.polylines(), shapes.distance_to_box_edges, TOL * h) >= 0.95
+
+
+def test_random_boxes_come_out_near_one_line_per_edge():
+    """Over samplings the lines were not tuned on (seeds 3 to 5, two box
+    shapes): measured 12 to 15 lines for the 12 edges (15 to 17 before the
+    joining of facing ends), coverage 0.97 on average."""
+    counts, covered = [], []
+    for seed in (3, 4, 5):
+        for size in ((4.0, 3.0, 1.2), (2.0, 2.0, 2.0)):
+            points, truth = shapes.random_box(20000, size, seed=seed)
+            _, fl = _lines(points)
+            h = fl.spacing
+            counts.append(len(fl.lines))
+            covered.append(coverage(points[truth], fl.polylines(), TOL * h))
+            assert precision(fl.polylines(), lambda q: shapes.distance_to_box_edges(q, size),
+                             TOL * h) >= 0.99
+    assert np.mean(counts) <= 14 and max(counts) <= 16
+    assert np.mean(covered) >= 0.96
+
+
+def test_pieces_whose_free_ends_face_each_other_are_joined():
+    """core.feature_lines._join_collinear on hand-made chains, h = 1: a gap
+    of 6 along the line closes; ends 3 apart sideways, or pointing across
+    each other, stay apart; a long chain whose ends face each other closes
+    into a loop."""
+    from core.feature_lines import _drop_parallel, _join_collinear
+    x = np.arange(20.0)
+    nodes = np.concatenate([np.c_[x, 0 * x, 0 * x],            # 0..19: y = 0, x 0..19
+                            np.c_[x + 25, 0 * x, 0 * x],       # 20..39: after a gap of 6
+                            np.c_[x + 25, 0 * x + 3, 0 * x],   # 40..59: beside the second
+                            np.c_[0 * x + 50, x + 5, 0 * x]])  # 60..79: across, at x = 50
+    a, b, side, across = (np.arange(20) + 20 * i for i in range(4))
+    joined = _join_collinear([a, b, across], nodes, 10.0, np.radians(35), 4.0)
+    assert sorted(len(c) for c in joined) == [20, 40]
+    assert any(np.array_equal(c, np.r_[a, b]) or np.array_equal(c, np.r_[b[::-1], a[::-1]])
+               for c in joined)
+    assert len(_join_collinear([b, side], nodes, 10.0, np.radians(35), 4.0)) == 2
+    # A ring with a gap of about 2 spacings closes.
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)[:-1]
+    ring = np.c_[10 * np.cos(t), 10 * np.sin(t), 0 * t]
+    closed = _join_collinear([np.arange(59)], ring, 10.0, np.radians(35), 4.0)
+    assert len(closed) == 1 and closed[0][0] == closed[0][-1]
+    # Two short chains between the same two nodes are one: the shorter stays.
+    kite = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, 0, 0], [1, -1, 0]])
+    kept = _drop_parallel([np.array([0, 1, 2]), np.array([0, 3, 2])], kite, 10.0)
+    assert len(kept) == 1 and np.array_equal(kept[0], [0, 1, 2])
 
 
 @pytest.mark.parametrize("seed", [0, 2])
