@@ -228,7 +228,7 @@ def detect(points, params: Parameters = Parameters(),
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
                                                                    nominal, params, prog)
-        tests = dataclasses.replace(params, one_face_residual=0.0)
+        tests = params
     levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)

@@ -153,16 +153,18 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
 def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
                     params: Parameters, result: TestResult) -> None:
     """The points whose Gauss map holds one face only, tested for a second
-    face among the neighbours off that face's plane. Our addition, for exact
-    clouds sampled irregularly (``Parameters.one_face_residual``).
+    face among the neighbours off that face's plane. Our addition, for
+    irregular samples (``Parameters.one_face_residual``).
 
     A sample a fraction of a spacing beside an edge sees its own face as one
     tight cluster, but the triangles it spans with the other face's samples
     are tilted by its offset from that face's plane, so their lines smear and
     no second cluster forms (on a box sampled uniformly at random, 16 % of the
     samples within half a spacing of an edge). Here the neighbours further
-    than ``one_face_residual`` local spacings from the plane of the one face
-    are taken as a second face, and the point is an edge when the two faces
+    from the plane of the one face than ``one_face_residual`` local spacings
+    plus ``one_face_noise_factor`` times the RMS height of the face's own
+    neighbours above it are taken as a second face, and the point is an edge
+    when the two faces
     pass the same tests as Gauss-map faces: spread in two directions, each
     with the other on one side, their line within ``max_edge_distance`` of
     the point, ``min_split_gain``, and normals more than
@@ -172,8 +174,12 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k)
     member, normal, offset, usable = face_planes(offsets, votes, top_ok[:, :1], 2)
     h = spacing[centres]
-    off_plane = np.abs(np.einsum("bkd,bd->bk", offsets, normal[:, 0]) - offset[:, :1]) \
-        > params.one_face_residual * h[:, None]
+    height = np.abs(np.einsum("bkd,bd->bk", offsets, normal[:, 0]) - offset[:, :1])
+    # The face's own scatter about its plane: 0 on an exact cloud, the
+    # noise's height on a noisy one.
+    own = member[:, :, 0]
+    rms = np.sqrt((np.where(own, height, 0.0) ** 2).sum(axis=1) / np.maximum(own.sum(axis=1), 1))
+    off_plane = height > (params.one_face_residual * h + params.one_face_noise_factor * rms)[:, None]
     # Votes as face_votes gives them: 2 marks a member of a face.
     two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
     faces = np.repeat(usable, 2, axis=1) & face_extent_ok(offsets, two, 2, params.min_face_extent)

@@ -128,14 +128,21 @@ class Parameters:
     #: A point whose Gauss map holds one face only is tested for a second
     #: face among its neighbours further than this many local spacings from
     #: the first face's plane (feature_test._one_face_split); 0 turns it off.
-    #: Our addition, for irregular samples of exact clouds; on other clouds
-    #: the detector turns it off, since noise lifts neighbours off any plane.
-    #: Measured, on against off: recall of a uniformly random box's samples
-    #: within half a spacing of an edge 0.846 / 0.822 / 0.845 against 0.727 /
-    #: 0.757 / 0.701 (seeds 0–2); PCEDNet ABC mean MCC 0.841 against 0.829
-    #: (7031 0.179 against 0.053); 0.02, 0.05, 0.1 and 0.2 all give 0.841.
-    #: Tangent fillets of 9 spacings or more: no change.
+    #: Our addition, for irregular samples. Measured, on against off: recall
+    #: of a uniformly random box's samples within half a spacing of an edge
+    #: 0.846 / 0.822 / 0.845 against 0.727 / 0.757 / 0.701 (seeds 0–2);
+    #: PCEDNet ABC mean MCC 0.841 against 0.829 (7031 0.179 against 0.053);
+    #: 0.02, 0.05, 0.1 and 0.2 all give 0.841. Tangent fillets of 9 spacings
+    #: or more: no change.
     one_face_residual: float = 0.05
+    #: ... plus this many times the RMS height of the first face's own
+    #: neighbours above its plane, so that noise does not make a second
+    #: face. With it the test runs on noisy clouds too: the same boxes moved
+    #: by noise uniform in a ball of 0.1 spacings, recall 0.76 / 0.77 / 0.74
+    #: to 0.91 / 0.90 / 0.87; PCEDNet means ABC 0.842, SHREC 0.509, noisy
+    #: ABC 0.534 (against 0.841 / 0.507 / 0.532 on exact clouds only);
+    #: Table 2 unchanged (δavg 0.185 at 0.8 %); 2, 3 and 4 alike.
+    one_face_noise_factor: float = 3.0
 
     #: A corner needs three faces whose normals differ pairwise by more than
     #: this multiple of σ; closer faces are one curved surface split by the
@@ -271,8 +278,8 @@ class Parameters:
         if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0
                 and 0.0 < self.exact_cloud_share <= 1.0):
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
-        if not (0.0 <= self.one_face_residual < math.inf):
-            raise ValueError(f"one_face_residual must be a finite number >= 0, not {self.one_face_residual}")
+        if not (0.0 <= self.one_face_residual < math.inf and 0.0 <= self.one_face_noise_factor < math.inf):
+            raise ValueError("one_face_residual and one_face_noise_factor must be finite numbers >= 0")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
         if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0

@@ -314,19 +314,31 @@ def test_one_face_split_finds_edge_samples_whose_other_face_smears():
     assert abs(np.median(np.concatenate(angles)) - 90) < 5
 
 
-def test_one_face_split_leaves_fillets_and_noisy_clouds_alone():
+def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     """Fillets of 9 spacings meet their faces tangentially: the one-face test
     adds nothing there (nor does the rest of the detector at 13 spacings).
-    On a noisy cloud the detector turns the test off."""
+    With noise the second face must stand out of the first face's own
+    scatter (one_face_noise_factor): on the box moved by noise of 0.1
+    spacings the edge recall rises (measured 0.76 to 0.91), and a noisy
+    sphere gets no feature."""
+    from scipy.spatial import cKDTree
     from testdata import rounded_slab
     for radius in (0.1, 0.15):
         points = rounded_slab(30000, radius)
         with_test = detect(points).is_feature
         assert np.array_equal(with_test, detect(points, Parameters(one_face_residual=0.0)).is_feature)
     assert not detect(rounded_slab(30000, 0.15)).is_feature.any()
-    noisy = shapes.jitter(shapes.random_box(20000, seed=0)[0], 0.3, seed=0)
-    assert np.array_equal(detect(noisy).is_feature,
-                          detect(noisy, Parameters(one_face_residual=0.0)).is_feature)
+    points, truth = shapes.random_box(20000, seed=0)
+    h = np.median(cKDTree(points).query(points, 2)[0][:, 1])
+    noisy = shapes.jitter(points, 100 * 0.1, seed=0, radius=h)
+    assert detect(noisy).is_feature[truth].mean() >= 0.85
+    assert detect(noisy, Parameters(one_face_residual=0.0)).is_feature[truth].mean() <= 0.8
+    rng = np.random.default_rng(0)
+    sphere = rng.normal(size=(20000, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    h = np.median(cKDTree(sphere).query(sphere, 2)[0][:, 1])
+    for level in (0.1, 0.6):
+        assert not detect(shapes.jitter(sphere, 100 * level, seed=1, radius=h)).is_feature.any()
 
 
 def _noisy_sheets(noise_spacings: float, seed: int = 1):
