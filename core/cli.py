@@ -40,13 +40,16 @@ def _add_parameter_flags(p: argparse.ArgumentParser) -> None:
                    help=f"most faces that meet at a feature ({d.max_clusters})")
     p.add_argument("--flatness-deg", type=float, default=d.flatness_deg,
                    help=f"flatness threshold in degrees ({d.flatness_deg})")
+    p.add_argument("--max-dihedral-deg", type=float, default=d.max_dihedral_deg,
+                   help="faces meeting at a wider angle are no crease, in degrees "
+                        f"(180 flat; {d.max_dihedral_deg})")
 
 
 def _parameters(args) -> Parameters:
     return Parameters(method=args.method, k=args.k, sigma=args.sigma, sigma_max=args.sigma_max,
                       k_min=args.k_min, max_iterations=args.max_iterations,
                       candidate_share=args.candidate_share, max_clusters=args.max_clusters,
-                      flatness_deg=args.flatness_deg)
+                      flatness_deg=args.flatness_deg, max_dihedral_deg=args.max_dihedral_deg)
 
 
 #: The line parameters on the command line: (flag, help); lengths in spacings.

@@ -141,11 +141,16 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     # edge): an edge needs two faces further apart than that.
     edge_faces = distinct_face_mask(normals, faces, params.edge_min_angle_factor * sigma)
     hit &= edge_faces.sum(axis=1) >= 2
-    feat[out[h]] = hit
     progress.tick()
     if hit.any():
         g = np.flatnonzero(hit)
-        angle[out[h[g]]] = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
+        found = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
+        # Faces meeting at nearly 180° are one surface turning gently (the
+        # rim of a large fillet), not a crease.
+        sharp = found < params.max_dihedral_deg
+        g = g[sharp]
+        feat[out[h[g]]] = True
+        angle[out[h[g]]] = found[sharp]
         distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
 
@@ -193,6 +198,9 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     if not hit.any():
         return
     g = np.flatnonzero(hit)
+    found = dihedral_angles(offsets[g], normal[g], usable[g], two[g])
+    sharp = found < params.max_dihedral_deg
+    g = g[sharp]
     result.is_feature[out[g]] = True
     result.kind[out[g]] = KIND_EDGE
-    result.angle[out[g]] = dihedral_angles(offsets[g], normal[g], usable[g], two[g])
+    result.angle[out[g]] = found[sharp]

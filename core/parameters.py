@@ -144,6 +144,21 @@ class Parameters:
     #: Table 2 unchanged (δavg 0.185 at 0.8 %); 2, 3 and 4 alike.
     one_face_noise_factor: float = 3.0
 
+    #: A feature's faces must meet at a dihedral angle below this (degrees;
+    #: 180 turns it off): 150° is a turn of 30°, Blender's default for sharp
+    #: edges. Our addition: faces that meet at nearly 180° are one surface
+    #: turning gently, such as the rim of a large fillet. On the PCEDNet
+    #: clean ABC set, 82 % of the false positives of 0133 and a third of
+    #: 7031's had angles of 140° to 180°, against 0.4 % of all true
+    #: positives. Mean MCC with the bound at 180 / 165 / 160 / 155 / 150:
+    #: ABC 0.842 / 0.844 / 0.848 / 0.856 / 0.858, SHREC 0.509 / 0.509 /
+    #: 0.509 / 0.509 / 0.508 (SHREC 01's engraved curves are shallow: 0.213
+    #: to 0.177), noisy ABC 0.534 / 0.534 / 0.534 / 0.534 / 0.540. Table 1's
+    #: 140° end of the planes is kept (its widest measured angle 139.7°). The
+    #: rims of a fillet of 9 spacings: 151 / 102 (160) / 8 (150) features.
+    #: The NH-Rep lines: coverage 0.744 to 0.732, precision 0.943 to 0.919.
+    max_dihedral_deg: float = 150.0
+
     #: A corner needs three faces whose normals differ pairwise by more than
     #: this multiple of σ; closer faces are one curved surface split by the
     #: clustering (see analysis.distinct_faces). Our addition; the paper
@@ -278,6 +293,8 @@ class Parameters:
         if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0
                 and 0.0 < self.exact_cloud_share <= 1.0):
             raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
+        if not (0.0 < self.max_dihedral_deg <= 180.0):
+            raise ValueError(f"max_dihedral_deg must be in (0, 180], not {self.max_dihedral_deg}")
         if not (0.0 <= self.one_face_residual < math.inf and 0.0 <= self.one_face_noise_factor < math.inf):
             raise ValueError("one_face_residual and one_face_noise_factor must be finite numbers >= 0")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):

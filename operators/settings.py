@@ -55,10 +55,15 @@ class DetectionProperties:
     flatness_deg: FloatProperty(name="Flatness (°)", default=_D.flatness_deg, min=0.5, max=89.0,
                                 description="A point whose triangle normals deviate less than this "
                                             "many degrees is flat (paper §3: about 13°)")
+    max_dihedral_deg: FloatProperty(name="Max Dihedral (°)", default=_D.max_dihedral_deg,
+                                    min=1.0, max=180.0,
+                                    description="Faces meeting at a wider angle than this (180 is flat) "
+                                                "are one gently turning surface, not a crease; 150 "
+                                                "matches Blender's 30° sharp-edge default")
 
 
 PARAMETER_NAMES = ("method", "k", "sigma", "sigma_max", "k_min", "max_iterations",
-                   "candidate_share", "max_clusters", "flatness_deg")
+                   "candidate_share", "max_clusters", "flatness_deg", "max_dihedral_deg")
 
 
 def parameters_from(props) -> Parameters:
@@ -68,7 +73,8 @@ def parameters_from(props) -> Parameters:
                       max_iterations=int(props.max_iterations),
                       candidate_share=float(props.candidate_share),
                       max_clusters=int(props.max_clusters),
-                      flatness_deg=float(props.flatness_deg))
+                      flatness_deg=float(props.flatness_deg),
+                      max_dihedral_deg=float(props.max_dihedral_deg))
 
 
 def copy_parameters(source, target, only_unset: bool = False) -> None:

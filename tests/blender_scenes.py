@@ -47,7 +47,8 @@ def detector_props(**overrides):
     values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
                   k_min=d.k_min, max_iterations=d.max_iterations,
                   candidate_share=d.candidate_share, max_clusters=d.max_clusters,
-                  flatness_deg=d.flatness_deg, select=False, mark_edges="NONE")
+                  flatness_deg=d.flatness_deg, max_dihedral_deg=d.max_dihedral_deg,
+                  select=False, mark_edges="NONE")
     values.update(overrides)
     return SimpleNamespace(**values)
 

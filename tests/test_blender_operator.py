@@ -326,6 +326,7 @@ def test_operator_defaults_are_the_core_defaults(blank):
     assert props["candidate_share"].default == pytest.approx(d.candidate_share)
     assert props["max_clusters"].default == d.max_clusters
     assert props["flatness_deg"].default == pytest.approx(d.flatness_deg)
+    assert props["max_dihedral_deg"].default == pytest.approx(d.max_dihedral_deg)
     assert {i.identifier for i in props["mark_edges"].enum_items} == {
         "NONE", "SHARP", "CREASE", "SEAM", "FREESTYLE"}
     assert props["select"].default is False

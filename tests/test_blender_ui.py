@@ -71,7 +71,8 @@ def test_panel_shows_parameters_detect_and_the_last_summary(blank, addon):
     obj = cloud_object(bpy, "Cube Cloud", points)
     before = _draw(bpy, addon)
     assert ("operator", "object.detect_sharp_features") in before.log
-    for name in ("method", "k", "sigma", "max_clusters", "flatness_deg", "mark_edges", "select"):
+    for name in ("method", "k", "sigma", "max_clusters", "flatness_deg", "max_dihedral_deg",
+                 "mark_edges", "select"):
         assert ("prop", name) in before.log
     assert ("operator", "object.clear_sharp_features") not in before.log
     assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}

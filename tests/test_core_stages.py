@@ -341,6 +341,23 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
         assert not detect(shapes.jitter(sphere, 100 * level, seed=1, radius=h)).is_feature.any()
 
 
+def test_faces_meeting_nearly_flat_are_no_crease():
+    """max_dihedral_deg: the rims of a fillet of 9 spacings, where it meets
+    its faces tangentially, gave 151 features with the bound off (median
+    angle 156°), 102 at 160° and 8 at 150° (the default); edges of 130° to
+    148° all stay."""
+    from testdata import rounded_slab
+    points = rounded_slab(30000, 0.1)
+    assert detect(points, Parameters(max_dihedral_deg=180.0)).is_feature.sum() >= 100
+    assert detect(points).is_feature.sum() <= 20
+    points, truth, _ = shapes.planes(angle_start=130.0, angle_end=148.0)
+    result = detect(points)
+    assert result.is_feature[truth].all()
+    assert (result.angle[result.is_feature] < 150.0).all()
+    with pytest.raises(ValueError, match="max_dihedral_deg"):
+        Parameters(max_dihedral_deg=0.0).validated()
+
+
 def _noisy_sheets(noise_spacings: float, seed: int = 1):
     """A plate two spacings thick (shapes.random_box, 20,000 samples), an
     open flat sheet and an open cylinder sheet of the same size and density,

@@ -69,6 +69,7 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
                 sub.prop(settings, "candidate_share")
         col.prop(settings, "max_clusters")
         col.prop(settings, "flatness_deg")
+        col.prop(settings, "max_dihedral_deg")
         col.separator()
         col.prop(settings, "mark_edges")
         col.prop(settings, "select")
