@@ -169,11 +169,11 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     from the plane of the one face than ``one_face_residual`` local spacings
     plus ``one_face_noise_factor`` times the RMS height of the face's own
     neighbours above it are taken as a second face, and the point is an edge
-    when the two faces
-    pass the same tests as Gauss-map faces: spread in two directions, each
-    with the other on one side, their line within ``max_edge_distance`` of
-    the point, ``min_split_gain``, and normals more than
-    ``edge_min_angle_factor``·σ apart. Writes into ``result`` at ``out``.
+    when the two faces pass the same tests as Gauss-map faces: spread in two
+    directions, each with the other on one side, their line within
+    ``max_edge_distance`` of the point, ``min_split_gain``, normals more
+    than ``edge_min_angle_factor``·σ apart, and a dihedral angle below
+    ``max_dihedral_deg``. Writes into ``result`` at ``out``.
     """
     offsets = points[nbr] - points[centres][:, None, :]                     # (B, k, 3)
     votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k)
