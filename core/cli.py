@@ -62,6 +62,7 @@ _LINE_FLAGS = {
     "gap": "bridge gaps up to this long, in spacings",
     "gap_angle_deg": "bridge only within this angle of the tangent, degrees",
     "junction_length": "merge junctions this close, in spacings",
+    "junction_gap": "a free end facing a junction this close ends there, in spacings",
     "split_angle_deg": "split a line where it turns more than this, degrees",
     "turn_span": "arc length over which a turn is measured, in spacings",
     "min_length": "drop lone lines shorter than this, in spacings",

@@ -31,7 +31,9 @@ of the cloud's sample spacing h (so every default is scale-free):
    directions over ``turn_span`` h) are joined end to end: step 5 looks
    from a node over a 2 h tangent, which on sparse detections leaves a line
    in pieces (random boxes, seeds 3–8 and two shapes: 15.5 lines for 12
-   edges on average, 13.2 with the joining). Pieces shorter than
+   edges on average, 13.2 with the joining); a free end left facing a
+   junction within ``junction_gap`` h ends there (free ends on those boxes:
+   7.5 a box without, 5.5 with). Pieces shorter than
    ``min_length`` h that touch nothing are dropped. A corner node that two
    branches pass through straight is not cut: on irregular samples the
    detector marks stray corner points along edges (a uniformly sampled box:
@@ -154,7 +156,7 @@ def feature_lines(points, is_feature, kind, params: LineParameters = LineParamet
     chains = _split_turns(chains, nodes, np.radians(params.split_angle_deg),
                           params.turn_span * h)
     chains = _join_collinear(chains, nodes, params.gap * h, np.radians(params.gap_angle_deg),
-                             params.turn_span * h)
+                             params.turn_span * h, params.junction_gap * h)
     chains = _drop_short(chains, nodes, params.min_length * h)
     prog.tick(0.5)
     vertices, lines = _compact(nodes, chains)
@@ -530,14 +532,16 @@ def _end_direction(nodes, chain, span) -> np.ndarray:
     return v / norm if norm > 0 else np.zeros(3)
 
 
-def _join_collinear(chains, nodes, gap, max_angle, span) -> list:
+def _join_collinear(chains, nodes, gap, max_angle, span, junction_gap=0.0) -> list:
     """Join open chains end to end where two free ends (each the end of one
     chain only) lie within ``gap`` and face each other: the segment between
     them within ``max_angle`` of both ends' outward directions (over ``span``
     of arc). The graph's bridges (step 5) look from node to node over a short
     tangent; on sparse detections a line then stays in pieces whose ends
     face each other across a few spacings. Nearest pairs first; a chain
-    whose two ends meet becomes closed (if longer than 3 × gap)."""
+    whose two ends meet becomes closed (if longer than 3 × gap). Then a free
+    end facing a junction (the end of two or more chains) within
+    ``junction_gap`` is extended to it."""
     open_ = [i for i, c in enumerate(chains) if c[0] != c[-1]]
     if not open_:
         return chains
@@ -552,7 +556,7 @@ def _join_collinear(chains, nodes, gap, max_angle, span) -> list:
                 ends.append(node)
                 owner.append(i)
                 direction.append(_end_direction(nodes, chain, span))
-    if len(ends) < 2:
+    if not ends:
         return chains
     ends = np.array(ends)
     direction = np.array(direction)
@@ -568,8 +572,6 @@ def _join_collinear(chains, nodes, gap, max_angle, span) -> list:
         if direction[a] @ u < cos_max or direction[b] @ -u < cos_max:
             continue
         proposals.append((dist, a, b))
-    if not proposals:
-        return chains
     current = {i: chains[i] for i in range(len(chains))}
     chain_of = {int(ends[j]): owner[j] for j in range(len(ends))}
     for _, a, b in sorted(proposals):
@@ -593,6 +595,28 @@ def _join_collinear(chains, nodes, gap, max_angle, span) -> list:
         far = int(current[ia][-1])
         if far in chain_of:
             chain_of[far] = ia
+    # A free end left facing a junction (a corner two other lines share)
+    # across a gap ends there.
+    hubs = np.flatnonzero(uses >= 2)
+    hubs = hubs[np.isin(hubs, np.concatenate([[c[0], c[-1]] for c in current.values()]))]
+    if hubs.size and chain_of and junction_gap > 0:
+        tree = cKDTree(nodes[hubs])
+        for j in range(len(ends)):
+            node = int(ends[j])
+            if node not in chain_of:
+                continue
+            near = np.asarray(tree.query_ball_point(nodes[node], junction_gap), dtype=np.int64)
+            if not near.size:
+                continue
+            v = nodes[hubs[near]] - nodes[node]
+            dist = np.linalg.norm(v, axis=1)
+            ok = (dist > 0) & ((v @ direction[j]) >= cos_max * dist)
+            if not ok.any():
+                continue
+            hub = int(hubs[near[ok][np.argmin(dist[ok])]])
+            i = chain_of.pop(node)
+            c = current[i]
+            current[i] = np.append(c, hub) if c[-1] == node else np.insert(c, 0, hub)
     return [current[i] for i in sorted(current)]
 
 

@@ -43,6 +43,12 @@ class LineParameters:
     #: The same two bounds join the finished pieces whose free ends face
     #: each other (step 7).
     gap_angle_deg: float = 35.0
+    #: A free end left facing a junction (a corner that two other lines
+    #: share) within this distance ends there (step 7). Measured on uniformly
+    #: random boxes (seeds 3–8, two shapes): free line ends 7.5 a box with
+    #: none of this, 6.3 / 5.5 / 4.9 with 3 / 5 / 10 h; at 10 h the NH-Rep
+    #: lines' precision fell from 0.919 to 0.896 (0.920 at 5 h).
+    junction_gap: float = 5.0
     #: Chains shorter than this between two junctions are contracted (step 6).
     junction_length: float = 3.0
     #: A line turning by more than this (degrees, over ``turn_span``) is split there.

@@ -101,7 +101,7 @@ def test_random_boxes_come_out_near_one_line_per_edge():
     """Over samplings the lines were not tuned on (seeds 3 to 5, two box
     shapes): measured 12 to 15 lines for the 12 edges (15 to 17 before the
     joining of facing ends), coverage 0.97 on average."""
-    counts, covered = [], []
+    counts, covered, free = [], [], []
     for seed in (3, 4, 5):
         for size in ((4.0, 3.0, 1.2), (2.0, 2.0, 2.0)):
             points, truth = shapes.random_box(20000, size, seed=seed)
@@ -109,17 +109,23 @@ def test_random_boxes_come_out_near_one_line_per_edge():
             h = fl.spacing
             counts.append(len(fl.lines))
             covered.append(coverage(points[truth], fl.polylines(), TOL * h))
+            ends = np.concatenate([[l[0], l[-1]] for l in fl.lines if l[0] != l[-1]])
+            free.append((np.bincount(ends)[ends] == 1).sum())
             assert precision(fl.polylines(), lambda q: shapes.distance_to_box_edges(q, size),
                              TOL * h) >= 0.99
     assert np.mean(counts) <= 14 and max(counts) <= 16
     assert np.mean(covered) >= 0.96
+    # Lines end at the corners: free ends, 7.5 a box before a free end
+    # facing a corner was made to end there, are now 5.5 (seeds 3 to 8).
+    assert np.mean(free) <= 6.5
 
 
 def test_pieces_whose_free_ends_face_each_other_are_joined():
     """core.feature_lines._join_collinear on hand-made chains, h = 1: a gap
     of 6 along the line closes; ends 3 apart sideways, or pointing across
     each other, stay apart; a long chain whose ends face each other closes
-    into a loop."""
+    into a loop; a free end facing a junction within junction_gap ends
+    there."""
     from core.feature_lines import _drop_parallel, _join_collinear
     x = np.arange(20.0)
     nodes = np.concatenate([np.c_[x, 0 * x, 0 * x],            # 0..19: y = 0, x 0..19
@@ -137,6 +143,15 @@ def test_pieces_whose_free_ends_face_each_other_are_joined():
     ring = np.c_[10 * np.cos(t), 10 * np.sin(t), 0 * t]
     closed = _join_collinear([np.arange(59)], ring, 10.0, np.radians(35), 4.0)
     assert len(closed) == 1 and closed[0][0] == closed[0][-1]
+    # A free end facing a junction 4 away ends there.
+    arms = np.concatenate([np.c_[-x[:10], 0 * x[:10], 0 * x[:10]],        # 0..9: from the hub (0) along -x
+                           np.c_[0 * x[:10], -x[:10], 0 * x[:10]],        # 10..19: along -y
+                           np.c_[0 * x[:10], 0 * x[:10], x[:10] + 4]])    # 20..29: from z = 4 up
+    arms[10] = arms[0]
+    hub_chains = [np.arange(10), np.r_[0, np.arange(11, 20)], np.arange(20, 30)]
+    joined = _join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 5.0)
+    assert any(c[0] == 0 and c[1] == 20 or c[-1] == 0 and c[-2] == 20 for c in joined)
+    assert _join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 3.0)[2][0] == 20
     # Two short chains between the same two nodes are one: the shorter stays.
     kite = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, 0, 0], [1, -1, 0]])
     kept = _drop_parallel([np.array([0, 1, 2]), np.array([0, 3, 2])], kite, 10.0)
