@@ -306,7 +306,13 @@ def _edges_of(chains) -> np.ndarray:
 
 def _prune_spurs(n, edges, nodes, node_corner, length, rounds: int = 12) -> np.ndarray:
     """Cut off free branches shorter than ``length`` that hang on a junction
-    (a node of degree 3 or more, or a corner).
+    (a node of degree 3 or more, or a corner of degree 2 or more).
+
+    A corner node with one edge is the end of its line, not a junction: on
+    irregular samples the detector marks stray corner points along edges,
+    and counted as junctions they let a line's end be cut off round after
+    round (random boxes, seeds 3–8 and two shapes: 13.6 lines for 12 edges,
+    coverage 0.976, 5.5 free ends a box; 13.2, 0.984 and 4.5 without).
 
     Per round only the shortest such branch of each junction goes: a twig
     beside a line must not take the line's short end with it (the spanning
@@ -319,7 +325,8 @@ def _prune_spurs(n, edges, nodes, node_corner, length, rounds: int = 12) -> np.n
         for i, c in enumerate(chains):
             a, b = deg[c[0]], deg[c[-1]]
             free_a, free_b = a == 1 and not node_corner[c[0]], b == 1 and not node_corner[c[-1]]
-            hub_a, hub_b = a >= 3 or node_corner[c[0]], b >= 3 or node_corner[c[-1]]
+            hub_a = a >= 3 or (node_corner[c[0]] and a >= 2)
+            hub_b = b >= 3 or (node_corner[c[-1]] and b >= 2)
             if free_a and hub_b:
                 junction = c[-1]
             elif free_b and hub_a:
