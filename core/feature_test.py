@@ -114,7 +114,7 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
         if one.size:
             progress.tick()
             _one_face_split(points, nbr[one], centres[one], spacing, labels[one], valid[one],
-                            top[one], top_ok[one], out[one], k, sigma, params, result)
+                            top[one], top_ok[one], out[one], k, sigma, params, result, progress)
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
     if not h.size:
         return
@@ -126,37 +126,68 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
     faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
     normals = face_normals(lines[h], valid[h], labels[h], top[h])
-    faces &= face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
-    n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
-    hit = (n_faces >= 2) & (n_faces <= params.max_clusters)
-    # On the feature, not beside it: p must lie near the line where two of
-    # its faces meet.
     progress.tick()
-    member, normal, offset, usable = face_planes(offsets, votes, faces, 2)
-    hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * spacing[centres[h]]
-    if params.min_split_gain > 0:
-        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
-    # Two faces whose lines are only about σ apart are one surface that the
-    # clustering split (a plane's lines smeared by a sample beside an
-    # edge): an edge needs two faces further apart than that.
-    edge_faces = distinct_face_mask(normals, faces, params.edge_min_angle_factor * sigma)
-    hit &= edge_faces.sum(axis=1) >= 2
+    planes = face_planes(offsets, votes, faces, 2)
+    faces, hit = _face_tests(offsets, votes, faces, normals, planes, spacing[centres[h]], params,
+                             progress)
+    n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
+    hit &= (n_faces >= 2) & (n_faces <= params.max_clusters)
+    edge_faces, hit = _edge_faces(normals, faces, hit, sigma, params)
     progress.tick()
     if hit.any():
-        g = np.flatnonzero(hit)
-        found = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
-        # Faces meeting at nearly 180° are one surface turning gently (the
-        # rim of a large fillet), not a crease.
-        sharp = found < params.max_dihedral_deg
-        g = g[sharp]
+        g, found = _creases(offsets, normals, edge_faces, votes, hit, params)
         feat[out[h[g]]] = True
-        angle[out[h[g]]] = found[sharp]
+        angle[out[h[g]]] = found
         distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
 
 
+def _face_tests(offsets, votes, faces, normals, planes, h, params: Parameters, progress):
+    """The tests a point's faces pass to make it a feature, shared by the
+    Gauss-map faces and the one-face split: (faces, hit).
+
+    offsets (B, k, 3), votes (B, k, m) and faces (B, m) as for
+    analysis.face_one_sided; normals (B, m, 3) the faces' directions;
+    planes: analysis.face_planes of those faces (a face's plane does not
+    depend on the others, so it may be fitted before the one-sided test);
+    h (B,) the points' local spacings. Returns the faces left after the
+    one-sided test, and whether the point lies within ``max_edge_distance``
+    spacings of the line where two of them meet, with ``min_split_gain``.
+    """
+    faces = faces & face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
+    # On the feature, not beside it: p must lie near the line where two of
+    # its faces meet.
+    progress.tick()
+    member, normal, offset, usable = planes
+    usable = usable & faces
+    hit = edge_distance(normal, offset, usable) <= params.max_edge_distance * h
+    if params.min_split_gain > 0:
+        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
+    return faces, hit
+
+
+def _edge_faces(normals, faces, hit, sigma, params: Parameters):
+    """(edge_faces, hit): two faces whose lines are only about σ apart are
+    one surface that the clustering split (a plane's lines smeared by a
+    sample beside an edge), so an edge needs two faces further apart than
+    ``edge_min_angle_factor``·σ (analysis.distinct_face_mask)."""
+    edge_faces = distinct_face_mask(normals, faces, params.edge_min_angle_factor * sigma)
+    return edge_faces, hit & (edge_faces.sum(axis=1) >= 2)
+
+
+def _creases(offsets, normals, edge_faces, votes, hit, params: Parameters):
+    """(g, angle): of the points ``hit``, the indices whose faces meet at a
+    dihedral angle below ``max_dihedral_deg`` and those angles. Faces
+    meeting at nearly 180° are one surface turning gently (the rim of a
+    large fillet), not a crease."""
+    g = np.flatnonzero(hit)
+    found = dihedral_angles(offsets[g], normals[g], edge_faces[g], votes[g])
+    sharp = found < params.max_dihedral_deg
+    return g[sharp], found[sharp]
+
+
 def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
-                    params: Parameters, result: TestResult) -> None:
+                    params: Parameters, result: TestResult, progress: Progress) -> None:
     """The points whose Gauss map holds one face only, tested for a second
     face among the neighbours off that face's plane. Our addition, for
     irregular samples (``Parameters.one_face_residual``).
@@ -188,19 +219,15 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     # Votes as face_votes gives them: 2 marks a member of a face.
     two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
     faces = np.repeat(usable, 2, axis=1) & face_extent_ok(offsets, two, 2, params.min_face_extent)
-    member, normal, offset, usable = face_planes(offsets, two, faces, 2)
-    usable &= face_one_sided(offsets, two, normal, usable, 2, params.max_face_mix)
-    hit = usable.all(axis=1)
-    hit &= edge_distance(normal, offset, usable) <= params.max_edge_distance * h
-    if params.min_split_gain > 0:
-        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
-    hit &= distinct_face_mask(normal, usable, params.edge_min_angle_factor * sigma).sum(axis=1) >= 2
+    planes = face_planes(offsets, two, faces, 2)
+    _, normal, _, usable = planes
+    # The faces' directions are their fitted planes' normals: a point with
+    # one cluster has no second cluster of lines to take one from.
+    faces, hit = _face_tests(offsets, two, usable, normal, planes, h, params, progress)
+    edge_faces, hit = _edge_faces(normal, faces, hit & faces.all(axis=1), sigma, params)
     if not hit.any():
         return
-    g = np.flatnonzero(hit)
-    found = dihedral_angles(offsets[g], normal[g], usable[g], two[g])
-    sharp = found < params.max_dihedral_deg
-    g = g[sharp]
+    g, found = _creases(offsets, normal, edge_faces, two, hit, params)
     result.is_feature[out[g]] = True
     result.kind[out[g]] = KIND_EDGE
-    result.angle[out[g]] = found[sharp]
+    result.angle[out[g]] = found
