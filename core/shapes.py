@@ -146,11 +146,17 @@ def random_box(n: int = 20000, size: tuple = (4.0, 3.0, 1.2), seed: int = 0):
         pts[:, w] = value
         out.append(pts)
     points = np.concatenate(out)
+    return points, distance_to_box_edges(points, size) < 0.5 * nearest_spacing(points)
+
+
+def nearest_spacing(points: np.ndarray) -> float:
+    """The median distance from each point to its nearest other point, in
+    the unit of ``points``: the spacing of an irregular sampling as the
+    truth of :func:`random_box` and the tests measure it."""
     # Imported here: the rest of this module is numpy only, and
     # tools/matrix_check.py imports it inside Blender before scipy is there.
     from scipy.spatial import cKDTree
-    spacing = float(np.median(cKDTree(points).query(points, 2)[0][:, 1]))
-    return points, distance_to_box_edges(points, size) < 0.5 * spacing
+    return float(np.median(cKDTree(points).query(points, 2)[0][:, 1]))
 
 
 def distance_to_box_edges(points: np.ndarray, size: tuple = (4.0, 3.0, 1.2)) -> np.ndarray:

@@ -292,12 +292,11 @@ def test_one_face_split_finds_edge_samples_whose_other_face_smears():
     of the samples within half a spacing of an edge (measured 0.727 / 0.757 /
     0.701 without, 0.846 / 0.822 / 0.845 with); the points it adds lie on
     the edges, at their true 90°."""
-    from scipy.spatial import cKDTree
     found, found_without, added, near, angles = 0, 0, 0, 0, []
     truths = 0
     for seed in (0, 1, 2):
         points, truth = shapes.random_box(20000, seed=seed)
-        h = np.median(cKDTree(points).query(points, 2)[0][:, 1])
+        h = shapes.nearest_spacing(points)
         d = shapes.distance_to_box_edges(points)
         result = detect(points)
         without = detect(points, Parameters(one_face_residual=0.0)).is_feature
@@ -321,7 +320,6 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     scatter (one_face_noise_factor): on the box moved by noise of 0.1
     spacings the edge recall rises (measured 0.76 to 0.91), and a noisy
     sphere gets no feature."""
-    from scipy.spatial import cKDTree
     from testdata import rounded_slab
     for radius in (0.1, 0.15):
         points = rounded_slab(30000, radius)
@@ -329,14 +327,14 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
         assert np.array_equal(with_test, detect(points, Parameters(one_face_residual=0.0)).is_feature)
     assert not detect(rounded_slab(30000, 0.15)).is_feature.any()
     points, truth = shapes.random_box(20000, seed=0)
-    h = np.median(cKDTree(points).query(points, 2)[0][:, 1])
+    h = shapes.nearest_spacing(points)
     noisy = shapes.jitter(points, 100 * 0.1, seed=0, radius=h)
     assert detect(noisy).is_feature[truth].mean() >= 0.85
     assert detect(noisy, Parameters(one_face_residual=0.0)).is_feature[truth].mean() <= 0.8
     rng = np.random.default_rng(0)
     sphere = rng.normal(size=(20000, 3))
     sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
-    h = np.median(cKDTree(sphere).query(sphere, 2)[0][:, 1])
+    h = shapes.nearest_spacing(sphere)
     for level in (0.1, 0.6):
         assert not detect(shapes.jitter(sphere, 100 * level, seed=1, radius=h)).is_feature.any()
 
