@@ -298,6 +298,11 @@ def _chain_length(nodes, chain) -> float:
     return float(np.linalg.norm(np.diff(nodes[chain], axis=0), axis=1).sum())
 
 
+def _arc_lengths(pts: np.ndarray) -> np.ndarray:
+    """(m,) the arc length from pts[0] to each of the (m, 3) polyline's vertices."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+
+
 def _edges_of(chains) -> np.ndarray:
     if not chains:
         return np.zeros((0, 2), dtype=np.int64)
@@ -367,7 +372,7 @@ def _bridge_gaps(nodes, edges, gap, max_angle, tangent_span, prog) -> np.ndarray
             if deg[chain[0]] != 1:
                 continue
             pts = nodes[chain]
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+            arc = _arc_lengths(pts)
             j = min(int(np.searchsorted(arc, tangent_span)), len(chain) - 1)
             v = pts[0] - pts[j]
             norm = np.linalg.norm(v)
@@ -463,7 +468,7 @@ def _split_turns(chains, nodes, max_turn, span) -> list:
         if len(c) < 5:
             out.append(c)
             continue
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        arc = _arc_lengths(pts)
         closed = c[0] == c[-1]
         if closed:
             total = arc[-1]
@@ -528,7 +533,7 @@ def _end_direction(nodes, chain, span) -> np.ndarray:
     """Unit outward direction at chain[0], over ``span`` of arc (or over the
     whole chain's principal axis when it is shorter); zero if undefined."""
     pts = nodes[chain]
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    arc = _arc_lengths(pts)
     if arc[-1] >= span:
         v = pts[0] - pts[int(np.searchsorted(arc, span))]
     else:
