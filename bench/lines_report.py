@@ -16,8 +16,11 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from scipy.spatial import cKDTree  # noqa: E402
+
 from core import Parameters, curve_truth, detect, shapes  # noqa: E402
-from core.feature_lines import lines_from_result  # noqa: E402
+from core.evaluation import sharp_labels  # noqa: E402
+from core.feature_lines import feature_lines, lines_from_result  # noqa: E402
 from core.line_metrics import coverage, precision  # noqa: E402
 from core.neighbourhoods import typical_spacing  # noqa: E402
 from core.pointio import read_points  # noqa: E402
@@ -74,8 +77,57 @@ def main() -> int:
         for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12))):
             _row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense, count,
                  params)
+        _chained_truth_row(points, np.unique(segments), dense, count)
         _nhrep_places(points, np.unique(segments), base + ".yml")
+    _labelled_clouds()
     return 0
+
+
+def _chained_truth_row(points, truth, dense, true_curves):
+    """The chaining alone: NH-Rep's lines made from its true feature points
+    (every one flagged, as an edge) instead of the detector's."""
+    flags = np.zeros(len(points), dtype=bool)
+    flags[truth] = True
+    lines = feature_lines(points, flags, flags.astype(np.int8))
+    h = lines.spacing
+    cov = coverage(points[truth], lines.polylines(), TOL * h)
+    prec = precision(lines.polylines(), dense, TOL * h)
+    print(f"| NH-Rep 00007974_5, chained from its true feature points | {len(points):,} "
+          f"| {true_curves} | {len(lines.lines)} ({int(lines.closed.sum())} closed) "
+          f"| {len(lines.corners)} | {cov:.3f} | {prec:.3f} | | {lines.seconds:.2f} |", flush=True)
+
+
+def _labelled_clouds():
+    """The lines of the PCEDNet clouds (ABC and SHREC), against their
+    per-point sharp labels: coverage of the labelled points, precision
+    against them, and, as the detector's bound on the coverage, the share
+    of labelled points within 1.5 spacings of a detected one."""
+    sets = (("ABC", "abc/GT"), ("SHREC", "shrec/GT"))
+    files = [(name, f) for name, sub in sets
+             for f in sorted(glob.glob(os.path.join(DATA, "pcednet", sub, "*.ply")))]
+    if not files:
+        return
+    print()
+    print("| PCEDNet cloud | points | labelled sharp | lines | detections' coverage "
+          "| coverage | precision |")
+    print("|---|---|---|---|---|---|---|")
+    means = {}
+    for name, path in files:
+        points = read_points(path)
+        truth = points[sharp_labels(path)]
+        result = detect(points)
+        lines = lines_from_result(points, result)
+        h = lines.spacing
+        found = points[result.is_feature]
+        near = (cKDTree(found).query(truth)[0] <= TOL * h).mean() if len(found) else 0.0
+        cov = coverage(truth, lines.polylines(), TOL * h)
+        prec = precision(lines.polylines(), truth, TOL * h)
+        means.setdefault(name, []).append((near, cov, prec))
+        print(f"| {name} {os.path.basename(path)[:-4]} | {len(points):,} | {len(truth):,} "
+              f"| {len(lines.lines)} | {near:.3f} | {cov:.3f} | {prec:.3f} |", flush=True)
+    for name, rows in means.items():
+        near, cov, prec = np.mean(rows, axis=0)
+        print(f"| {name} mean | | | | {near:.3f} | {cov:.3f} | {prec:.3f} |")
 
 
 def _nhrep_places(points, truth, yml):

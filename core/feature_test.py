@@ -86,7 +86,8 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
         # Compiled, the flatness test needs no line arrays: they are built
         # below for the few points that are not flat.
         level_flat = flat_points(compiled, points, centres, nbr, k, params.min_triangle_sine,
-                                 flatness)
+                                 flatness, params.flatness_tail_quantile,
+                                 params.flatness_tail_factor)
         flat[sel] = level_flat
         todo = np.flatnonzero(~level_flat)
         if not todo.size:
@@ -96,7 +97,8 @@ def _test_block(points, neighbours, spacing, which, block, k, sigma, params, pro
     else:
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         if flatness is not None:
-            level_flat = is_flat(lines, valid, flatness)
+            level_flat = is_flat(lines, valid, flatness, params.flatness_tail_quantile,
+                                 params.flatness_tail_factor)
             flat[sel] = level_flat
             todo = np.flatnonzero(~level_flat)
             if not todo.size:

@@ -5,13 +5,21 @@ parallel, then the underlying surface is nearly flat at p." The test takes
 the median direction of the lines, the principal axis of their orientation
 tensor Σ u uᵀ (the axial analogue of a mean direction), and the *median* of
 the lines' angles to it. Below the threshold (15 % of 90°, about 13°) the
-point is flat and no feature candidate.
+point is flat and no feature candidate, unless its tail says otherwise
+(below).
 
 The paper speaks of the "standard deviation of these angles". We take the
 median instead: the normal of a triangle with a short or steep edge is
 dominated by position noise, so on a noisy plane a few such lines make the
 RMS large while most lines agree; the median is what the bulk of the lines
-says (see core/noise.py for the rest of the noise handling).
+says (see core/noise.py for the rest of the noise handling). But an edge
+point whose neighbours lie mostly on one face has most of its lines on that
+face too, and its median passes as flat. So a point is flat only when the
+tail of its lines agrees as well: the angle within which
+``Parameters.flatness_tail_quantile`` (three quarters) of them lie must stay
+below ``flatness_tail_factor`` (3) times the threshold. Noise tilts a
+quarter of a plane's lines that far almost never; a second face does it
+outright.
 """
 
 from __future__ import annotations
@@ -36,31 +44,61 @@ def principal_axes(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return vectors[:, :, -1]
 
 
-def line_deviation(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """(B,) median angle (radians) of the valid lines to their principal axis;
-    +inf where fewer than 3 lines are valid (no direction can be trusted)."""
+def line_deviation(lines: np.ndarray, valid: np.ndarray, quantile: float = 0.5) -> np.ndarray:
+    """(B,) the ``quantile`` (0.5: the median) of the valid lines' angles
+    (radians) to their principal axis: the angle within which that share of
+    them lie (the lower one of a pair). +inf where fewer than 3 lines are
+    valid (no direction can be trusted)."""
+    return _angle_at(*_sorted_cosines(lines, valid), quantile)
+
+
+def flatness_measure(lines: np.ndarray, valid: np.ndarray, tail_quantile: float,
+                     tail_factor: float) -> np.ndarray:
+    """(B,) radians: the larger of the lines' median angle and their angle at
+    ``tail_quantile`` over ``tail_factor`` (the tail ignored for a factor of
+    0). Below a threshold θ it means: the median within θ and the tail
+    within tail_factor·θ."""
+    cos, count = _sorted_cosines(lines, valid)
+    median = _angle_at(cos, count, 0.5)
+    if tail_factor <= 0:
+        return median
+    return np.maximum(median, _angle_at(cos, count, tail_quantile) / tail_factor)
+
+
+def _sorted_cosines(lines: np.ndarray, valid: np.ndarray):
+    """((B, n) the |cosines| of the lines to their principal axis, ascending,
+    with -1 for the invalid ones; (B,) the number of valid lines)."""
     w = valid.astype(np.float64)
     axis = principal_axes(lines, w)
     cos = np.abs(lines[..., 0] * axis[:, None, 0] + lines[..., 1] * axis[:, None, 1]
                  + lines[..., 2] * axis[:, None, 2])
-    # arccos falls as cos rises, so the median angle is the arccos of the
-    # median cosine: one arccos per point instead of one per line.
     cos = np.where(valid, np.clip(cos, 0.0, 1.0), -1.0)
-    count = valid.sum(axis=1)
     cos.sort(axis=1)
+    return cos, valid.sum(axis=1)
+
+
+def _angle_at(cos: np.ndarray, count: np.ndarray, quantile: float) -> np.ndarray:
+    """(B,) the angle at ``quantile`` from :func:`_sorted_cosines`. arccos
+    falls as cos rises, so it is the arccos of the cosine at the same rank
+    counted from the top: one arccos per point. The rank, from the smallest
+    angle, is (count - 1)·quantile rounded down (the median of an even count
+    is the lower of its pair), as numba_kernels._deviation counts it."""
     n = cos.shape[1]
-    rank = n - 1 - np.maximum((count - 1) // 2, 0)          # the median from the top
-    mid = np.take_along_axis(cos, rank[:, None], axis=1)[:, 0]
-    return np.where(count >= 3, np.arccos(np.clip(mid, 0.0, 1.0)), np.inf)
+    rank = n - 1 - np.maximum(((count - 1) * quantile).astype(np.int64), 0)
+    at = np.take_along_axis(cos, rank[:, None], axis=1)[:, 0]
+    return np.where(count >= 3, np.arccos(np.clip(at, 0.0, 1.0)), np.inf)
 
 
-def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
-    """(B,) True where the neighbourhood passes the flatness test (threshold in radians)."""
-    return line_deviation(lines, valid) < threshold
+def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float,
+            tail_quantile: float, tail_factor: float) -> np.ndarray:
+    """(B,) True where the neighbourhood passes the flatness test
+    (:func:`flatness_measure` below ``threshold``, radians)."""
+    return flatness_measure(lines, valid, tail_quantile, tail_factor) < threshold
 
 
 def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: np.ndarray,
-                k: int, min_sine: float, threshold: float) -> np.ndarray:
+                k: int, min_sine: float, threshold: float, tail_quantile: float,
+                tail_factor: float) -> np.ndarray:
     """(B,) is_flat of the lines of points ``centres`` over their k nearest
     ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
     (core/kernels.py), which builds the lines as gauss_map.triangle_lines does."""
@@ -68,5 +106,5 @@ def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: n
     compiled.deviation(np.ascontiguousarray(points, dtype=np.float64),
                        np.ascontiguousarray(centres, dtype=np.int64),
                        np.ascontiguousarray(neighbours[:, :k], dtype=np.int64), k,
-                       float(min_sine), dev)
+                       float(min_sine), float(tail_quantile), float(tail_factor), dev)
     return dev < threshold

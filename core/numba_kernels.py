@@ -3,7 +3,7 @@ module imports numba; nothing else in core/ does.
 
 Every kernel is the numpy stage it replaces, operation for operation, so
 that its results are the same: the lines of gauss_map.triangle_lines, the
-median angle of flatness.line_deviation, the clusters of
+flatness measure of flatness.flatness_measure, the clusters of
 clustering.cluster_lines.
 """
 
@@ -83,8 +83,9 @@ def _select(a, count, kth):
 
 
 @njit
-def _median_angle(lines, valid, n, cos):
-    """core/flatness.line_deviation of one line set; cos: (n,) work space."""
+def _deviation(lines, valid, n, cos, tail_quantile, tail_factor):
+    """core/flatness.flatness_measure of one line set (with a tail_factor of
+    0, line_deviation: the median angle); cos: (n,) work space."""
     xx = yy = zz = xy = xz = yz = 0.0
     count = 0
     for t in range(n):
@@ -113,21 +114,26 @@ def _median_angle(lines, valid, n, cos):
             cos[c] = min(max(v, 0.0), 1.0)
             c += 1
     mid = _select(cos, count, count - 1 - (count - 1) // 2)
-    return math.acos(min(max(mid, 0.0), 1.0))
+    median = math.acos(min(max(mid, 0.0), 1.0))
+    if tail_factor <= 0:
+        return median
+    # The selection only reorders cos, so the tail is selected from it too.
+    tail = _select(cos, count, count - 1 - int((count - 1) * tail_quantile))
+    return max(median, math.acos(min(max(tail, 0.0), 1.0)) / tail_factor)
 
 
 @njit
-def deviation(points, centres, neighbours, k, min_sine, out):
-    """out[b] = median angle (radians) of point centres[b]'s lines to their
-    principal axis, over its k nearest ``neighbours[b, :k]``; +inf with
-    fewer than 3 valid lines."""
+def deviation(points, centres, neighbours, k, min_sine, tail_quantile, tail_factor, out):
+    """out[b] = the flatness measure (radians, flatness.flatness_measure) of
+    point centres[b]'s lines, over its k nearest ``neighbours[b, :k]``;
+    +inf with fewer than 3 valid lines."""
     n = k * (k - 1) // 2
     lines = np.empty((n, 3))
     valid = np.empty(n, dtype=np.bool_)
     cos = np.empty(n)
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
-        out[b] = _median_angle(lines, valid, n, cos)
+        out[b] = _deviation(lines, valid, n, cos, tail_quantile, tail_factor)
 
 
 @njit
@@ -147,7 +153,7 @@ def deviation_levels(points, centres, neighbours, k_top, ks, min_sine, out):
                 for j in range(i + 1, k_top):
                     masked[t] = valid[t] and j < ks[l]
                     t += 1
-            out[b, l] = _median_angle(lines, masked, n, cos)
+            out[b, l] = _deviation(lines, masked, n, cos, 0.5, 0.0)
 
 
 @njit

@@ -81,6 +81,19 @@ class Parameters:
     #: Flatness threshold: the lines' RMS angle to their median direction.
     #: "15 %, which corresponds to an angle of about 13°" (15 % of 90° = 13.5°).
     flatness_deg: float = 13.5
+    #: Our addition to the flatness test (core/flatness.py): a point is flat
+    #: only if also this share of its lines lie within ``flatness_tail_factor``
+    #: times the threshold of their principal direction; 0 for the factor
+    #: turns it off. We take the lines' median angle where the paper takes
+    #: their standard deviation, which a few noisy lines inflate; but the
+    #: median also passes an edge point whose neighbours lie mostly on one
+    #: face: on PCEDNet ABC 7041, 267 of its 1,136 sharp points, among them
+    #: 66 % of the points exactly on a flange's outer rim (a 90° edge), were
+    #: flat, and the rim was missed. Their lines' angle at three quarters
+    #: was 73° or more; on the cube with a hole moved by 0.4 % noise, 22 of
+    #: the 14,727 points flat by their median reach 40° (none 60°).
+    flatness_tail_quantile: float = 0.75
+    flatness_tail_factor: float = 3.0
     #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
     max_clusters: int = 4
     #: "All clusters containing only a few points are discarded" (§3, Analysis).
@@ -280,6 +293,9 @@ class Parameters:
             raise ValueError(f"max_iterations must be a whole number >= 0, not {self.max_iterations}")
         if not (isinstance(self.max_clusters, int) and self.max_clusters >= 2):
             raise ValueError(f"max_clusters must be a whole number >= 2, not {self.max_clusters}")
+        if not (0.5 <= self.flatness_tail_quantile < 1.0 and 0.0 <= self.flatness_tail_factor < math.inf):
+            raise ValueError("flatness_tail_quantile must be in [0.5, 1) and flatness_tail_factor "
+                             "a finite number >= 0")
         if not (0.0 < self.flatness_deg < 90.0):
             raise ValueError(f"flatness_deg must be in (0, 90), not {self.flatness_deg}")
         if not (0.0 <= self.min_cluster_relative <= 1.0 and 0.0 <= self.min_cluster_relative_exact <= 1.0):

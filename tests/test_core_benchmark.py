@@ -32,21 +32,21 @@ def _mean_mcc(name):
 def test_abc_mean_mcc_beats_every_published_method():
     # Published means on this set: covariance 0.44, EC-Net 0.47, PCEDNet
     # 0.69-0.76, PCPNet trained on ABC 0.82; the target is 0.75, and
-    # this guards what is reached (0.829, above PCPNet's).
+    # this guards what is reached (0.871, above PCPNet's).
     mean, rows = _mean_mcc("abc")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
-    assert mean >= 0.82
+    assert mean >= 0.86
 
 
 def test_shrec_mean_mcc_reaches_the_target():
-    # Target 0.50 (published best 0.52); reached: 0.507.
+    # Target 0.50 (published best 0.52); reached: 0.512.
     mean, rows = _mean_mcc("shrec")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.50
 
 
 def test_noisy_abc_mean_mcc_reaches_the_target():
-    # Target 0.40 (published best 0.42); reached: 0.532.
+    # Target 0.40 (published best 0.42); reached: 0.540.
     mean, rows = _mean_mcc("abc_noise")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.50

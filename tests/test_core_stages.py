@@ -78,13 +78,48 @@ def test_a_plane_is_flat_and_an_edge_is_not():
     plane = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
     centre = int(np.argmin(np.linalg.norm(plane, axis=1)))
     lines, valid = _lines_at(plane, centre, 20)
-    assert is_flat(lines, valid, np.radians(13.5))[0]
-    assert line_deviation(lines, valid)[0] < 1e-6
+    assert is_flat(lines, valid, np.radians(13.5), 0.75, 3.0)[0]
+    assert line_deviation(lines, valid, 0.75)[0] < 1e-6
 
     points, truth = shapes.cube(20)
     edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
     lines, valid = _lines_at(points, edge, 20)
-    assert not is_flat(lines, valid, np.radians(13.5))[0]
+    assert not is_flat(lines, valid, np.radians(13.5), 0.75, 3.0)[0]
+
+
+def _step(wall_spacing):
+    """A plate's top (z = 0, x >= 0, on a unit grid) and a wall going down
+    from its rim (x = 0), sampled ``wall_spacing`` apart: (points, rim mask)."""
+    x, y = np.meshgrid(np.arange(0, 15.0), np.arange(-15, 16.0))
+    top = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    z, yw = np.meshgrid(-np.arange(wall_spacing, 8.01, wall_spacing),
+                        np.arange(-15, 16, wall_spacing))
+    wall = np.c_[np.zeros(z.size), yw.ravel(), z.ravel()]
+    points = np.r_[top, wall]
+    rim = (points[:, 0] == 0) & (points[:, 2] == 0) & (np.abs(points[:, 1]) < 10)
+    return points, rim
+
+
+def test_an_edge_whose_neighbours_lie_mostly_on_one_face_is_not_flat():
+    """Parameters.flatness_tail_quantile and flatness_tail_factor: with the
+    wall sampled 1.5 times as far apart as the top, most of a rim point's 20
+    neighbours, and so most of its lines, lie on the top. Their median angle
+    calls it flat, and the edge is missed; the tail of its lines does not
+    agree (three quarters of them lie within 55° or more, against 3 × 13.5°),
+    and it is found."""
+    points, rim = _step(1.5)
+    nbr = nearest_neighbours(points, 20)
+    lines, valid = triangle_lines(points, np.flatnonzero(rim), nbr[rim], 20, 0.17)
+    threshold = np.radians(13.5)
+    assert (line_deviation(lines, valid) < threshold).all()
+    assert (line_deviation(lines, valid, 0.75) > 3 * threshold).all()
+    assert not is_flat(lines, valid, threshold, 0.75, 3.0).any()
+    assert is_flat(lines, valid, threshold, 0.75, 0.0).all()
+    assert detect(points).is_feature[rim].all()
+    assert not detect(points, Parameters(flatness_tail_factor=0.0)).is_feature[rim].any()
+    for bad in (dict(flatness_tail_quantile=0.4), dict(flatness_tail_factor=-1.0)):
+        with pytest.raises(ValueError, match="flatness_tail"):
+            Parameters(**bad).validated()
 
 
 def _clusters(points, index, k=20, sigma=0.3):
