@@ -92,6 +92,10 @@ class Parameters:
     #: flat, and the rim was missed. Their lines' angle at three quarters
     #: was 73° or more; on the cube with a hole moved by 0.4 % noise, 22 of
     #: the 14,727 points flat by their median reach 40° (none 60°).
+    #: PCEDNet means, off against on: ABC 0.858 / 0.871 (7041 0.855 /
+    #: 0.998), SHREC 0.508 / 0.508, noisy ABC 0.540 / 0.540. ABC stays
+    #: 0.871 with a factor of 2 or 4 and a share of 0.65 or 0.9 (SHREC 0.508
+    #: to 0.512); a smaller factor leaves more noisy points to cluster.
     flatness_tail_quantile: float = 0.75
     flatness_tail_factor: float = 3.0
     #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
