@@ -39,7 +39,7 @@ def test_abc_mean_mcc_beats_every_published_method():
 
 
 def test_shrec_mean_mcc_reaches_the_target():
-    # Target 0.50 (published best 0.52); reached: 0.512.
+    # Target 0.50 (published best 0.52); reached: 0.508.
     mean, rows = _mean_mcc("shrec")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.50
