@@ -38,6 +38,7 @@ def _row(name, points, truth_points, truth_for_precision, true_curves, params=Pa
     print(f"| {name} | {len(points):,} | {true_curves} | {len(lines.lines)} "
           f"({int(lines.closed.sum())} closed) | {len(lines.corners)} | {cov:.3f} | {prec:.3f} "
           f"| {result.seconds:.1f} | {lines.seconds:.2f} |", flush=True)
+    return result, lines
 
 
 def main() -> int:
@@ -74,11 +75,11 @@ def main() -> int:
                                                   curve_truth.read_fea(base + ".fea"))
         dense = curve_truth.segment_samples(points, segments, typical_spacing(points) / 4)
         count = curve_truth.sharp_curve_count(base + ".yml")
-        for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12))):
-            _row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense, count,
-                 params)
+        runs = [_row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense,
+                     count, params)
+                for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12)))]
         _chained_truth_row(points, np.unique(segments), dense, count)
-        _nhrep_places(points, np.unique(segments), base + ".yml")
+        _nhrep_places(points, np.unique(segments), base + ".yml", *runs[0])
     _labelled_clouds()
     return 0
 
@@ -130,13 +131,12 @@ def _labelled_clouds():
         print(f"| {name} mean | | | | {near:.3f} | {cov:.3f} | {prec:.3f} |")
 
 
-def _nhrep_places(points, truth, yml):
-    """The NH-Rep figures by place. The part's two beads each hold a
-    channel, a sharp circle smaller than one spacing; the truth is split by
-    the distance to the nearest channel's axis: inside the channel (under 1
-    spacing), on the bead around it (1 to 2 spacings) and elsewhere."""
-    result = detect(points)
-    lines = lines_from_result(points, result)
+def _nhrep_places(points, truth, yml, result, lines):
+    """The NH-Rep figures by place, for the default run's ``result`` and
+    ``lines``. The part's two beads each hold a channel, a sharp circle
+    smaller than one spacing; the truth is split by the distance to the
+    nearest channel's axis: inside the channel (under 1 spacing), on the
+    bead around it (1 to 2 spacings) and elsewhere."""
     h = lines.spacing
     channels = [c for c in curve_truth.abc_circles(yml) if c["sharp"] and c["radius"] < h]
     r = curve_truth.distance_to_axes(points[truth], channels) / h
