@@ -10,7 +10,9 @@ by the worker holding the GIL. Then it starts a second run and presses Esc.
     .venv/bin/python bench/blender_ticks.py [POINTS]     (default 1,000,000)
 """
 
+import atexit
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -18,6 +20,9 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESOURCES = tempfile.mkdtemp(prefix="sharp-features-ticks-")
+# Registered before bpy is imported, so that it runs after bpy's own exit
+# handlers, which may still write to it.
+atexit.register(shutil.rmtree, RESOURCES, True)
 os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
 
 import bpy  # noqa: E402

@@ -180,8 +180,12 @@ def build(out: str, platforms: list[str]) -> list[str]:
         old = os.path.join(out, f"sharp_features-{version}-{platform}.zip")
         if os.path.exists(old):
             os.remove(old)
-    _run([sys.executable, cli, "build", "--source-dir", staged, "--output-dir", out,
-          "--split-platforms"])
+    try:
+        _run([sys.executable, cli, "build", "--source-dir", staged, "--output-dir", out,
+              "--split-platforms"])
+    finally:
+        # The staged copy holds every platform's wheels (0.5 GB): the zips are what is kept.
+        shutil.rmtree(staged, ignore_errors=True)
     zips = []
     for platform in platforms:
         path = os.path.join(out, f"sharp_features-{version}-{platform}.zip")

@@ -11,9 +11,11 @@ when every check passed. Of the repo it imports only the test scenes
 (tests/blender_scenes.py) and core.shapes, neither of which needs scipy.
 """
 
+import atexit
 import importlib
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -21,6 +23,9 @@ import traceback
 import zipfile
 
 RESOURCES = tempfile.mkdtemp(prefix="sharp-features-matrix-")
+# Registered before bpy is imported, so that it runs after bpy's own exit
+# handlers: the folder holds the installed extension and its wheels (0.5 GB).
+atexit.register(shutil.rmtree, RESOURCES, True)
 os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -39,7 +44,8 @@ def check(failures: list, ok: bool, what: str) -> None:
 
 
 def run(zip_path: str) -> dict:
-    info = {"blender": bpy.app.version_string, "python": sys.version.split()[0]}
+    info = {"blender": bpy.app.version_string, "python": sys.version.split()[0],
+            "resources": RESOURCES}
     failures: list[str] = []
     t0 = time.perf_counter()
     bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
@@ -114,7 +120,7 @@ def main() -> int:
         info = run(sys.argv[1])
     except Exception as exc:  # report it in the table, as a failure
         info = {"blender": bpy.app.version_string, "python": sys.version.split()[0],
-                "failures": [f"{type(exc).__name__}: {exc}"], "seconds": 0.0,
+                "resources": RESOURCES, "failures": [f"{type(exc).__name__}: {exc}"], "seconds": 0.0,
                 "trace": traceback.format_exc()[-1500:]}
     print("MATRIX " + json.dumps(info), flush=True)
     return 0 if not info["failures"] else 1

@@ -93,6 +93,11 @@ def main(argv=None) -> int:
             "blender": name, "python": python, "failures": [f"exit {proc.returncode}"],
             "seconds": 0.0, "trace": (proc.stdout + proc.stderr)[-1500:]}
         info["setup"] = round(setup, 1)
+        # Each run installs the zip and its wheels into a temporary folder (0.5 GB):
+        # one left behind per run fills a CI disk within days.
+        if info.get("resources") and os.path.exists(info["resources"]):
+            info["failures"].append(f"left its temporary folder {info['resources']}")
+            shutil.rmtree(info["resources"], ignore_errors=True)
         rows.append(info)
         if info["failures"]:
             print(f"--- {name} failed:\n{info.get('trace', '')}\n{proc.stderr[-1500:]}", file=sys.stderr)
