@@ -35,10 +35,14 @@ def _row(name, points, truth_points, truth_for_precision, true_curves, params=Pa
     h = lines.spacing
     cov = coverage(truth_points, lines.polylines(), TOL * h)
     prec = precision(lines.polylines(), truth_for_precision, TOL * h)
+    _print_row(name, points, true_curves, lines, cov, prec, f"{result.seconds:.1f}")
+    return result, lines
+
+
+def _print_row(name, points, true_curves, lines, cov, prec, detect_seconds: str) -> None:
     print(f"| {name} | {len(points):,} | {true_curves} | {len(lines.lines)} "
           f"({int(lines.closed.sum())} closed) | {len(lines.corners)} | {cov:.3f} | {prec:.3f} "
-          f"| {result.seconds:.1f} | {lines.seconds:.2f} |", flush=True)
-    return result, lines
+          f"| {detect_seconds} | {lines.seconds:.2f} |", flush=True)
 
 
 def main() -> int:
@@ -75,11 +79,11 @@ def main() -> int:
                                                   curve_truth.read_fea(base + ".fea"))
         dense = curve_truth.segment_samples(points, segments, typical_spacing(points) / 4)
         count = curve_truth.sharp_curve_count(base + ".yml")
-        runs = [_row(f"NH-Rep 00007974_5, {label}", points, points[np.unique(segments)], dense,
-                     count, params)
+        truth = np.unique(segments)
+        runs = [_row(f"NH-Rep 00007974_5, {label}", points, points[truth], dense, count, params)
                 for label, params in (("defaults", Parameters()), ("k = 12", Parameters(k=12)))]
-        _chained_truth_row(points, np.unique(segments), dense, count)
-        _nhrep_places(points, np.unique(segments), base + ".yml", *runs[0])
+        _chained_truth_row(points, truth, dense, count)
+        _nhrep_places(points, truth, base + ".yml", *runs[0])
     _labelled_clouds()
     return 0
 
@@ -93,9 +97,8 @@ def _chained_truth_row(points, truth, dense, true_curves):
     h = lines.spacing
     cov = coverage(points[truth], lines.polylines(), TOL * h)
     prec = precision(lines.polylines(), dense, TOL * h)
-    print(f"| NH-Rep 00007974_5, chained from its true feature points | {len(points):,} "
-          f"| {true_curves} | {len(lines.lines)} ({int(lines.closed.sum())} closed) "
-          f"| {len(lines.corners)} | {cov:.3f} | {prec:.3f} | | {lines.seconds:.2f} |", flush=True)
+    _print_row("NH-Rep 00007974_5, chained from its true feature points", points, true_curves,
+               lines, cov, prec, "")
 
 
 def _labelled_clouds():

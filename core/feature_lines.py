@@ -558,8 +558,8 @@ def _join_collinear(chains, nodes, gap, max_angle, span, junction_gap=0.0) -> li
     if not open_:
         return chains
     # How many chain ends and inner vertices each node is: 1 is a free end.
-    uses = np.bincount(np.concatenate([np.r_[c[0], c[1:-1], c[-1]] if c[0] != c[-1] else c[:-1]
-                                       for c in chains]), minlength=len(nodes))
+    uses = np.bincount(np.concatenate([c[:-1] if c[0] == c[-1] else c for c in chains]),
+                       minlength=len(nodes))
     ends, owner, direction = [], [], []
     for i in open_:
         c = chains[i]

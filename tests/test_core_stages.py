@@ -360,7 +360,7 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
         points = rounded_slab(30000, radius)
         with_test = detect(points).is_feature
         assert np.array_equal(with_test, detect(points, Parameters(one_face_residual=0.0)).is_feature)
-    assert not detect(rounded_slab(30000, 0.15)).is_feature.any()
+    assert not with_test.any()  # the fillets of 13 spacings (radius 0.15)
     points, truth = shapes.random_box(20000, seed=0)
     h = shapes.nearest_spacing(points)
     noisy = shapes.jitter(points, 100 * 0.1, seed=0, radius=h)
