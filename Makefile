@@ -1,8 +1,8 @@
 # Two entry points, both documented in the README:
 #   make demo   set up .venv and run the main job on a built-in example
-#   make test   set up .venv and run the whole test suite (pytest, then the Blender matrix)
+#   make test   set up .venv and run the whole test suite (ruff, pytest, then the Blender matrix)
 # and the parts: make extension (per-platform zips in dist/), make test-matrix,
-# make test-unit (pytest only).
+# make lint (ruff only), make test-unit (pytest only).
 # Downloads are cached under .cache/ (git-ignored), so a second run fetches nothing.
 
 PYTHON311 ?= $(shell command -v python3.11 2>/dev/null || pyenv which python3.11 2>/dev/null)
@@ -12,7 +12,7 @@ STAMP     := $(VENV)/.installed
 export PIP_CACHE_DIR := $(CURDIR)/.cache/pip
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test test-unit test-matrix extension venv clean
+.PHONY: demo test lint test-unit test-matrix extension venv clean
 
 venv: $(STAMP)
 
@@ -25,7 +25,10 @@ $(STAMP): requirements-dev.txt
 demo: $(STAMP)
 	$(PY) tools/demo.py
 
-test: test-unit test-matrix
+test: lint test-unit test-matrix
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
 
 test-unit: $(STAMP)
 	$(PY) -m pytest

@@ -30,8 +30,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(REPO, "bench"))
 sys.path.insert(0, os.path.join(REPO, "tests"))
-from blender_scenes import cloud_object, detector_props, event  # noqa: E402
 from speed import cloud  # noqa: E402
+
+from blender_scenes import cloud_object, detector_props, event  # noqa: E402
 
 ADDON = "bl_ext.user_default.sharp_features"
 

@@ -2,7 +2,7 @@
 least every 0.2 s of work) and how long the run takes, on a noisy cube with a
 hole at several densities, with the paper's 0.4 % jitter and, on the densest,
 3 % (noise so heavy that the run takes the projection and the widest strided
-neighbourhoods of core/noise.py). A benchmark that prints figures, not a test.
+neighbourhoods of core/detect/noise.py). A benchmark that prints figures, not a test.
 
     .venv/bin/python bench/cancel_gaps.py [SPACING ...]
 """
@@ -15,7 +15,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from core import detect, shapes  # noqa: E402
+from core import detect  # noqa: E402
+from core.evaluation import shapes  # noqa: E402
 
 
 def main(runs):
@@ -27,7 +28,7 @@ def main(runs):
                                radius=shapes.PAPER_RADIUS_IN_SPACINGS * spacing)
         stamps = []
 
-        def cancel():
+        def cancel(stamps=stamps):
             stamps.append(time.perf_counter())
             return False
 

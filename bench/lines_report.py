@@ -1,5 +1,5 @@
 """Prints the feature lines' figures: line counts, coverage and precision
-(within 1.5 sample spacings, core/line_metrics.py) and timings, on the
+(within 1.5 sample spacings, core/evaluation/line_metrics.py) and timings, on the
 shapes with exact features and on the ABC meshes used as vertex-only clouds
 (../shared/data; skipped when absent). A benchmark that prints, not a test.
 
@@ -9,7 +9,6 @@ shapes with exact features and on the ABC meshes used as vertex-only clouds
 import glob
 import os
 import sys
-import time
 
 import numpy as np
 
@@ -18,12 +17,13 @@ sys.path.insert(0, REPO)
 
 from scipy.spatial import cKDTree  # noqa: E402
 
-from core import Parameters, curve_truth, detect, shapes  # noqa: E402
-from core.evaluation import sharp_labels  # noqa: E402
-from core.feature_lines import feature_lines, lines_from_result  # noqa: E402
-from core.line_metrics import coverage, precision  # noqa: E402
-from core.neighbourhoods import typical_spacing  # noqa: E402
-from core.pointio import read_points  # noqa: E402
+from core import Parameters, detect  # noqa: E402
+from core.detect.neighbourhoods import typical_spacing  # noqa: E402
+from core.evaluation import curve_truth, shapes  # noqa: E402
+from core.evaluation.benchmark import sharp_labels  # noqa: E402
+from core.evaluation.line_metrics import coverage, precision  # noqa: E402
+from core.formats.points import read_points  # noqa: E402
+from core.lines.chaining import feature_lines, lines_from_result  # noqa: E402
 
 DATA = os.path.join(os.path.dirname(REPO), "shared", "data")
 TOL = 1.5

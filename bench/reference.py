@@ -13,12 +13,11 @@ import os
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
-import core.feature_test as feature_test
-from core import kernels
+from core.detect import classify, kernels
 
 
 def cluster_lines_per_point(lines: np.ndarray, valid: np.ndarray, sigma, tick=None) -> np.ndarray:
-    """Same contract as core.clustering.cluster_lines: (B, n) labels, the
+    """Same contract as core.detect.clustering.cluster_lines: (B, n) labels, the
     smallest line index of each cluster, -1 for invalid lines."""
     B, n, _ = lines.shape
     sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))
@@ -48,4 +47,4 @@ def install() -> None:
     """Make core's feature test use the per-point loop, and numpy for the
     rest, not the compiled kernels (for this process)."""
     os.environ[kernels.ENV] = "numpy"
-    feature_test.cluster_lines = cluster_lines_per_point
+    classify.cluster_lines = cluster_lines_per_point

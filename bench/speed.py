@@ -4,12 +4,12 @@ the same clouds, in the same run. Prints a table; not a timed test.
     .venv/bin/python bench/speed.py [--sizes 10000,100000,300000,1000000]
                                     [--reference-up-to N] [--method adaptive|global]
 
-The clouds: the cube with a cylindrical hole (core/shapes.py), grid-sampled
+The clouds: the cube with a cylindrical hole (core/evaluation/shapes.py), grid-sampled
 to about N points, with the paper's 0.4 % jitter (uniform in a ball of 0.4 %
 of the paper's R = 34 spacings, so the noise per spacing is the same at
 every size). Every run is its own process, so its peak memory (max RSS) is
 its own. "agree" is the share of points whose feature flag is the same in
-all three runs: the default path (the compiled kernels of core/kernels.py
+all three runs: the default path (the compiled kernels of core/detect/kernels.py
 where numba imports), the numpy path (the same algorithm with
 SHARP_FEATURES_KERNELS=numpy, what a Blender without numba runs) and the
 reference.
@@ -34,7 +34,7 @@ sys.path.insert(0, REPO)
 
 
 def cloud(n: int) -> np.ndarray:
-    from core import shapes
+    from core.evaluation import shapes
     spacing = 0.25 * np.sqrt(16808 / n)
     points, _ = shapes.cube_with_hole(spacing=spacing)
     return shapes.jitter(points, 0.4, seed=0, radius=shapes.PAPER_RADIUS_IN_SPACINGS * spacing)
@@ -46,7 +46,8 @@ def run_one(n: int, impl: str, method: str, out: str) -> None:
         sys.path.insert(0, os.path.join(REPO, "bench"))
         import reference
         reference.install()
-    from core import Parameters, detect, kernels
+    from core import Parameters, detect
+    from core.detect import kernels
     if impl == "numpy":
         os.environ[kernels.ENV] = "numpy"  # read at each kernels.load: the numpy path
     points = cloud(n)

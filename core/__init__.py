@@ -3,24 +3,44 @@
 Weber, Hahmann & Hagen, "Sharp Feature Detection in Point Clouds", SMI 2010:
 the discrete Gauss map of every neighbourhood (§3.3), a flatness test, Gauss
 map clustering with average linkage (§3), and the local-adaptive choice of
-the sensitivity σ and neighbourhood size k (§4.3).
+the sensitivity σ and neighbourhood size k (§4.3); then the feature points
+chained into polylines.
 
-    from core import detect, Parameters
+    from core import detect, feature_lines, Parameters
     result = detect(points)            # points: (N, 3) array
     result.is_feature, result.kind, result.angle
+    lines = feature_lines(points, result.is_feature, result.kind)
 
-This package never imports bpy, so it runs and is tested without Blender.
-Importing it needs no scipy either: the detector (and with it scipy) loads on
-first use, so the Blender add-on registers and can explain a broken scipy.
+The rooms: ``detect/`` the paper's pipeline, ``lines/`` the chaining,
+``formats/`` the point and line files, ``evaluation/`` what only the
+benchmarks and tests use. This package never imports bpy, so it runs and is
+tested without Blender. Importing it needs no scipy either: the detector
+(and with it scipy) loads on first use, so the Blender add-on registers and
+can explain a broken scipy.
 """
 
-from .parameters import Parameters
+from .detect.parameters import Parameters
+from .progress import Cancelled
 
-__all__ = ["detect", "DetectionResult", "Parameters", "Cancelled"]
+__all__ = ["detect", "feature_lines", "DetectionResult", "Parameters", "Cancelled"]
+
+
+# A function, not a lazy attribute: importing the subpackage core.detect binds
+# the name ``detect`` here to that subpackage, and this definition, made after
+# it, keeps ``from core import detect`` the function.
+def detect(points, params: Parameters = Parameters(), progress=None, cancel=None):
+    """Find the sharp feature points of a cloud: :func:`core.detect.detector.detect`."""
+    from .detect.detector import detect as run
+    return run(points, params, progress=progress, cancel=cancel)
+
+
+_LAZY = {"DetectionResult": ".detect.detector", "feature_lines": ".lines.chaining",
+         "lines_from_result": ".lines.chaining", "FeatureLines": ".lines.chaining",
+         "LineParameters": ".lines.parameters"}
 
 
 def __getattr__(name):
-    if name in ("detect", "DetectionResult", "Cancelled"):
-        from . import detector
-        return getattr(detector, name)
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

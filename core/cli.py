@@ -12,7 +12,7 @@ import os
 import sys
 import time
 
-from .parameters import Parameters
+from .detect.parameters import Parameters
 
 EXIT_USAGE = 2
 
@@ -72,7 +72,7 @@ _LINE_FLAGS = {
 
 
 def _add_line_flags(p: argparse.ArgumentParser) -> None:
-    from .line_parameters import LineParameters
+    from .lines.parameters import LineParameters
     d = LineParameters()
     for name, text in _LINE_FLAGS.items():
         default = getattr(d, name)
@@ -81,7 +81,7 @@ def _add_line_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _line_parameters(args):
-    from .line_parameters import LineParameters
+    from .lines.parameters import LineParameters
     return LineParameters(**{name: getattr(args, "line_" + name) for name in _LINE_FLAGS})
 
 
@@ -128,7 +128,7 @@ def main(argv=None) -> int:
         if args.command == "example":
             return _example(args)
         if args.command == "evaluate":
-            from .evaluation import run_benchmark
+            from .evaluation.benchmark import run_benchmark
             return run_benchmark(args.folder, _parameters(args), args.sets.split(","))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -160,8 +160,8 @@ def _end_progress(progress) -> None:
 def _detect_input(args, progress, share: float = 1.0):
     """(points, result) of args.input with the detection flags, or the exit
     code of a user error (already reported). progress gets ``share`` of the run."""
-    from .detector import detect
-    from .pointio import InputError, read_points
+    from .detect.detector import detect
+    from .formats.points import InputError, read_points
 
     try:
         params = _parameters(args).validated()
@@ -179,7 +179,7 @@ def _detect_input(args, progress, share: float = 1.0):
 
 
 def _detect(args) -> int:
-    from .pointio import RESULT_SUFFIXES, InputError, write_result
+    from .formats.points import RESULT_SUFFIXES, InputError, write_result
 
     suffix = os.path.splitext(args.out)[1].lower()
     if suffix not in RESULT_SUFFIXES:
@@ -198,9 +198,9 @@ def _detect(args) -> int:
 
 
 def _lines(args) -> int:
-    from .feature_lines import lines_from_result
-    from .lineio import write_lines_obj
-    from .pointio import InputError
+    from .formats.lines import write_lines_obj
+    from .formats.points import InputError
+    from .lines.chaining import lines_from_result
 
     suffix = os.path.splitext(args.out)[1].lower()
     if suffix != ".obj":
@@ -230,8 +230,8 @@ def _lines(args) -> int:
 
 
 def _example(args) -> int:
-    from . import shapes
-    from .pointio import InputError, write_points
+    from .evaluation import shapes
+    from .formats.points import InputError, write_points
 
     if args.shape == "cube":
         points, _ = shapes.cube()

@@ -1,6 +1,6 @@
 """How much memory a run will take, and refusing one that can't fit.
 
-Everything per block is bounded (core/feature_test.py, core/clustering.py);
+Everything per block is bounded (core/detect/classify.py, core/detect/clustering.py);
 what grows with the cloud is per point: the kd-tree, the neighbour lists
 (int64, k+1 per point), the normalised copy, and the results of every
 refinement level. Measured peak on the cube-with-hole bench cloud

@@ -2,7 +2,7 @@
 
 One mixin holds them, so the Feature Lines operator and the per-scene
 settings (``scene.sharp_features_lines``, the panel's values) share names,
-ranges and defaults; the defaults come from ``core.feature_lines.LineParameters``.
+ranges and defaults; the defaults come from ``core.lines.parameters.LineParameters``.
 Lengths are in units of the cloud's sample spacing, so they fit any scale.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
-from ..core.line_parameters import LineParameters
+from ..core.lines.parameters import LineParameters
 
 _D = LineParameters()
 

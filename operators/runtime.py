@@ -24,8 +24,8 @@ def _reason(exc: BaseException) -> str:
 def load_detector():
     """(detect, Cancelled, typical_spacing) from core, or CoreUnavailable."""
     try:
-        from ..core.detector import Cancelled, detect
-        from ..core.neighbourhoods import typical_spacing
+        from ..core.detect.detector import Cancelled, detect
+        from ..core.detect.neighbourhoods import typical_spacing
     except ImportError as exc:
         py = f"{sys.version_info.major}.{sys.version_info.minor}"
         raise CoreUnavailable(
@@ -38,7 +38,7 @@ def load_detector():
 def load_lines():
     """(feature_lines, Cancelled) from core, or CoreUnavailable."""
     load_detector()  # the same scipy, and the same message when it is missing
-    from ..core.feature_lines import feature_lines
+    from ..core.lines.chaining import feature_lines
     from ..core.progress import Cancelled
     return feature_lines, Cancelled
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
-from ..core.parameters import Parameters
+from ..core.detect.parameters import Parameters
 
 _D = Parameters()
 

@@ -34,7 +34,7 @@ def busy_points() -> np.ndarray:
     """(N, 3) a cloud whose detection takes seconds, not a fraction of one:
     a cube with a hole, about 105k points, with heavy jitter. For runs that
     must still be going when a test stops them."""
-    from core import shapes
+    from core.evaluation import shapes
     points, _ = shapes.cube_with_hole(spacing=0.1)
     return shapes.jitter(points, 0.4, seed=0)
 
@@ -42,7 +42,7 @@ def busy_points() -> np.ndarray:
 def detector_props(**overrides):
     """The detect operator's properties at the core's defaults, as a plain
     namespace (for operators.detect.prepare and friends)."""
-    from core.parameters import Parameters
+    from core.detect.parameters import Parameters
     d = Parameters()
     values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
                   k_min=d.k_min, max_iterations=d.max_iterations,

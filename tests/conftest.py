@@ -17,9 +17,8 @@ import tempfile
 
 import pytest
 
-from testdata import REPO
-
 from blender_scenes import ADDON_MODULE
+from testdata import REPO
 
 if "SHARP_FEATURES_TEST_RESOURCES" not in os.environ:
     os.environ["SHARP_FEATURES_TEST_RESOURCES"] = tempfile.mkdtemp(prefix="sharp-features-blender-")

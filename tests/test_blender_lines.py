@@ -7,10 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from core import shapes
-from core.line_parameters import LineParameters
-
 from blender_scenes import Reports, attribute, busy_points, cloud_object, drive, event, snapshot
+from core.evaluation import shapes
+from core.lines.parameters import LineParameters
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -34,7 +33,6 @@ def test_curve_object_has_one_poly_spline_per_line_in_world_place(blank, hole_po
     obj.rotation_euler = (0.0, 0.0, 0.5)
     bpy.context.view_layer.update()
     m = np.array(obj.matrix_world)
-    world = hole_points @ m[:3, :3].T + m[:3, 3]
     t0 = time.perf_counter()
     assert bpy.ops.object.sharp_features_to_curves() == {"FINISHED"}
     print(f"operator (detect + lines) {time.perf_counter() - t0:.2f} s")

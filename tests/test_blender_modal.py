@@ -9,10 +9,19 @@ import time
 import numpy as np
 import pytest
 
-from core import shapes
-
-from blender_scenes import (ADDON_MODULE, Reports, attribute, busy_points, cloud_object, detector_props,
-                            drive as _drive, event as _event, snapshot, subdivided_cube)
+from blender_scenes import (
+    ADDON_MODULE,
+    Reports,
+    attribute,
+    busy_points,
+    cloud_object,
+    detector_props,
+    snapshot,
+    subdivided_cube,
+)
+from blender_scenes import drive as _drive
+from blender_scenes import event as _event
+from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -108,7 +117,7 @@ def test_undo_and_redo_restore_the_states(blank):
     operators called from Python; the steps are pushed here as the UI does.)"""
     bpy = blank
     points, truth = shapes.cube(20)
-    obj = cloud_object(bpy, "Cube Cloud", points)
+    cloud_object(bpy, "Cube Cloud", points)
     bpy.ops.ed.undo_push(message="start")
     bpy.ops.ed.undo_push(message="before")
     before = snapshot(bpy.data.objects["Cube Cloud"])

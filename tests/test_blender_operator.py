@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from core import detect, shapes
-from core.parameters import Parameters
-
-from blender_scenes import (attribute, cloud_object, group_weights, link_object, snapshot,
-                            subdivided_cube)
+from blender_scenes import attribute, cloud_object, group_weights, link_object, snapshot, subdivided_cube
+from core import detect
+from core.detect.parameters import Parameters
+from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -195,7 +194,7 @@ def test_point_cloud_object_gets_attributes(blank, cube_cloud):
 
 def test_ply_imported_with_blenders_importer_works(blank, tmp_path):
     bpy = blank
-    from core.pointio import write_points
+    from core.formats.points import write_points
     points, truth = shapes.cube(20)
     path = str(tmp_path / "cube.ply")
     write_points(path, points)
@@ -342,7 +341,7 @@ def test_parent_with_non_uniform_scale_is_honoured(blank):
     parent.rotation_euler = (0.0, 0.4, 0.0)
     obj = cloud_object(bpy, "Child", points)
     obj.parent = parent
-    local = _place_in_world(bpy, obj, points)
+    _place_in_world(bpy, obj, points)
     assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
     assert (_results(obj)[0] == truth).all()
 

@@ -4,12 +4,10 @@ Headless Blender draws no UI, so the panel's draw() is run against a
 recording layout: it shows what a user would see, in order.
 """
 
-import numpy as np
 import pytest
 
-from core import shapes
-
 from blender_scenes import cloud_object
+from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

@@ -1,15 +1,15 @@
 """The public API (detect, progress, cancel) and the command line."""
 
-import os
 import subprocess
 import sys
+from itertools import pairwise
 
 import numpy as np
 import pytest
 
-from core import Cancelled, Parameters, detect, shapes
-from core.pointio import read_points, write_points
-
+from core import Cancelled, Parameters, detect
+from core.evaluation import shapes
+from core.formats.points import read_points, write_points
 from testdata import REPO
 
 
@@ -40,7 +40,7 @@ def test_progress_rises_to_one_and_cancel_stops_the_run(cube):
     seen = []
     detect(points, progress=seen.append)
     assert seen and seen[-1] == 1.0
-    assert all(b >= a for a, b in zip(seen, seen[1:]))
+    assert all(b >= a for a, b in pairwise(seen))
 
     calls = []
 

@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 from core import Parameters, detect
-from core.evaluation import benchmark_files, evaluate_file, sharp_labels
-from core.pointio import read_points
-
+from core.evaluation.benchmark import benchmark_files, evaluate_file, sharp_labels
+from core.formats.points import read_points
 from testdata import REPO, shared_path
 
 

@@ -1,4 +1,4 @@
-"""The compiled kernels (core/numba_kernels.py) against the numpy stages they
+"""The compiled kernels (core/detect/numba_kernels.py) against the numpy stages they
 replace: the same flatness deviations, the same clusters with the same
 labels, and the same detector results."""
 
@@ -7,11 +7,13 @@ import importlib.util
 import numpy as np
 import pytest
 
-from core import Parameters, detect, kernels, shapes
-from core.clustering import cluster_lines
-from core.flatness import flatness_measure, line_deviation
-from core.gauss_map import pair_indices, triangle_lines
-from core.neighbourhoods import nearest_neighbours, normalised_frame
+from core import Parameters, detect
+from core.detect import kernels
+from core.detect.clustering import cluster_lines
+from core.detect.flatness import flatness_measure, line_deviation
+from core.detect.gauss_map import pair_indices, triangle_lines
+from core.detect.neighbourhoods import nearest_neighbours, normalised_frame
+from core.evaluation import shapes
 from testdata import random_line_sets, scipy_clusters
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
@@ -89,7 +91,7 @@ def test_compiled_clusters_equal_numpy_and_scipy(seed, monkeypatch):
     for b in range(len(lines)):
         v = valid[b]
         ref = scipy_clusters(lines[b], v, sigma[b])
-        pairs = set(zip(compiled[b][v].tolist(), ref.tolist()))
+        pairs = set(zip(compiled[b][v].tolist(), ref.tolist(), strict=True))
         assert len(pairs) == len(set(ref.tolist())) == len(set(compiled[b][v].tolist()))
         members = np.flatnonzero(v)
         assert all(label == members[compiled[b][members] == label].min()
@@ -128,7 +130,7 @@ def test_detector_results_are_the_same_on_either_path(shape, monkeypatch):
 
 
 def test_exact_share_is_the_same_on_either_path(monkeypatch):
-    from core.noise import exact_share
+    from core.detect.noise import exact_share
     hole, _ = shapes.cube_with_hole()
     clouds = [hole, shapes.jitter(hole, 0.05, seed=0), shapes.planes()[0],
               shapes.sphere_patch(3000)[0]]

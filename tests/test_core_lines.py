@@ -1,5 +1,5 @@
-"""Feature lines (core/feature_lines.py) on shapes with exact features and
-on the ABC meshes, with coverage and precision (core/line_metrics.py)."""
+"""Feature lines (core/lines/) on shapes with exact features and
+on the ABC meshes, with coverage and precision (core/evaluation/line_metrics.py)."""
 
 import glob
 import os
@@ -7,12 +7,11 @@ import os
 import numpy as np
 import pytest
 
-from core import Parameters, curve_truth, detect, shapes
-from core.feature_lines import FeatureLines, LineParameters, feature_lines, lines_from_result
-from core.line_metrics import coverage, precision, sample_polylines
-from core.neighbourhoods import typical_spacing
-from core.pointio import read_points
-
+from core import Parameters, detect
+from core.evaluation import curve_truth, shapes
+from core.evaluation.line_metrics import coverage, precision, sample_polylines
+from core.formats.points import read_points
+from core.lines.chaining import FeatureLines, LineParameters, feature_lines, lines_from_result
 from testdata import shared_path
 
 TOL = 1.5  # spacings, as in issue 7
@@ -61,7 +60,7 @@ def test_cube_gives_one_line_per_edge_meeting_at_the_corners(cube_run):
 def test_cube_with_hole_gives_the_rims_as_closed_loops(hole_run):
     points, truth, fl = hole_run
     h = fl.spacing
-    closed = [fl.vertices[l] for l, c in zip(fl.lines, fl.closed) if c]
+    closed = [fl.vertices[l] for l, c in zip(fl.lines, fl.closed, strict=True) if c]
     assert len(closed) == 2
     for loop in closed:
         rho = np.hypot(loop[:, 0], loop[:, 1])
@@ -111,7 +110,7 @@ def test_random_boxes_come_out_near_one_line_per_edge():
             covered.append(coverage(points[truth], fl.polylines(), TOL * h))
             ends = np.concatenate([[l[0], l[-1]] for l in fl.lines if l[0] != l[-1]])
             free.append((np.bincount(ends)[ends] == 1).sum())
-            assert precision(fl.polylines(), lambda q: shapes.distance_to_box_edges(q, size),
+            assert precision(fl.polylines(), lambda q, size=size: shapes.distance_to_box_edges(q, size),
                              TOL * h) >= 0.99
     assert np.mean(counts) <= 14 and max(counts) <= 16
     assert np.mean(covered) >= 0.96
@@ -121,27 +120,28 @@ def test_random_boxes_come_out_near_one_line_per_edge():
 
 
 def test_pieces_whose_free_ends_face_each_other_are_joined():
-    """core.feature_lines._join_collinear on hand-made chains, h = 1: a gap
+    """core.lines.bridging.join_collinear on hand-made chains, h = 1: a gap
     of 6 along the line closes; ends 3 apart sideways, or pointing across
     each other, stay apart; a long chain whose ends face each other closes
     into a loop; a free end facing a junction within junction_gap ends
     there."""
-    from core.feature_lines import _drop_parallel, _join_collinear
+    from core.lines.bridging import join_collinear
+    from core.lines.cutting import drop_parallel
     x = np.arange(20.0)
     nodes = np.concatenate([np.c_[x, 0 * x, 0 * x],            # 0..19: y = 0, x 0..19
                             np.c_[x + 25, 0 * x, 0 * x],       # 20..39: after a gap of 6
                             np.c_[x + 25, 0 * x + 3, 0 * x],   # 40..59: beside the second
                             np.c_[0 * x + 50, x + 5, 0 * x]])  # 60..79: across, at x = 50
     a, b, side, across = (np.arange(20) + 20 * i for i in range(4))
-    joined = _join_collinear([a, b, across], nodes, 10.0, np.radians(35), 4.0)
+    joined = join_collinear([a, b, across], nodes, 10.0, np.radians(35), 4.0)
     assert sorted(len(c) for c in joined) == [20, 40]
     assert any(np.array_equal(c, np.r_[a, b]) or np.array_equal(c, np.r_[b[::-1], a[::-1]])
                for c in joined)
-    assert len(_join_collinear([b, side], nodes, 10.0, np.radians(35), 4.0)) == 2
+    assert len(join_collinear([b, side], nodes, 10.0, np.radians(35), 4.0)) == 2
     # A ring with a gap of about 2 spacings closes.
     t = np.linspace(0, 2 * np.pi, 60, endpoint=False)[:-1]
     ring = np.c_[10 * np.cos(t), 10 * np.sin(t), 0 * t]
-    closed = _join_collinear([np.arange(59)], ring, 10.0, np.radians(35), 4.0)
+    closed = join_collinear([np.arange(59)], ring, 10.0, np.radians(35), 4.0)
     assert len(closed) == 1 and closed[0][0] == closed[0][-1]
     # A free end facing a junction 4 away ends there.
     arms = np.concatenate([np.c_[-x[:10], 0 * x[:10], 0 * x[:10]],        # 0..9: from the hub (0) along -x
@@ -149,12 +149,12 @@ def test_pieces_whose_free_ends_face_each_other_are_joined():
                            np.c_[0 * x[:10], 0 * x[:10], x[:10] + 4]])    # 20..29: from z = 4 up
     arms[10] = arms[0]
     hub_chains = [np.arange(10), np.r_[0, np.arange(11, 20)], np.arange(20, 30)]
-    joined = _join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 5.0)
+    joined = join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 5.0)
     assert any(c[0] == 0 and c[1] == 20 or c[-1] == 0 and c[-2] == 20 for c in joined)
-    assert _join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 3.0)[2][0] == 20
+    assert join_collinear(hub_chains, arms, 10.0, np.radians(35), 4.0, 3.0)[2][0] == 20
     # Two short chains between the same two nodes are one: the shorter stays.
     kite = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, 0, 0], [1, -1, 0]])
-    kept = _drop_parallel([np.array([0, 1, 2]), np.array([0, 3, 2])], kite, 10.0)
+    kept = drop_parallel([np.array([0, 1, 2]), np.array([0, 3, 2])], kite, 10.0)
     assert len(kept) == 1 and np.array_equal(kept[0], [0, 1, 2])
 
 
@@ -312,6 +312,7 @@ def test_nhrep_sharp_edges_are_the_fea_edges_with_a_crease():
 def _cli(*args, cwd):
     import subprocess
     import sys
+
     from testdata import REPO
     env = {**os.environ, "PYTHONPATH": REPO}
     return subprocess.run([sys.executable, "-m", "core", *args], cwd=cwd, env=env,
@@ -319,11 +320,11 @@ def _cli(*args, cwd):
 
 
 def test_cli_lines_writes_one_l_per_polyline(tmp_path):
-    from core.lineio import read_lines_obj
+    from core.formats.lines import read_lines_obj
     points, _ = shapes.cube(24)
     np.savetxt(tmp_path / "cube.xyz", points)
     ply = tmp_path / "cube.ply"
-    from core.pointio import write_points
+    from core.formats.points import write_points
     write_points(str(ply), points)
     for source in ("cube.xyz", "cube.ply"):
         out = tmp_path / f"{source}.obj"

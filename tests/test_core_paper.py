@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from core import Parameters, detect, shapes
-from core.metrics import precision_recall_mcc
+from core import Parameters, detect
+from core.evaluation import shapes
+from core.evaluation.metrics import precision_recall_mcc
 
 
 def _precision_recall(points, truth, params=Parameters()):

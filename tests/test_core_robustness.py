@@ -6,13 +6,14 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
-import core.feature_test as feature_test
-from core import Parameters, detect, shapes
+from core import Parameters, detect
+from core.detect import classify
+from core.evaluation import shapes
+from core.formats.points import write_points
 from core.memory import check_fits, estimated_bytes
-from core.pointio import write_points
-
 from testdata import REPO
 
 
@@ -65,11 +66,11 @@ def test_identical_output_run_after_run_and_whatever_the_thread_count(monkeypatc
     points = shapes.jitter(shapes.cube_with_hole(spacing=0.3)[0], 0.8, seed=4)
     runs = []
     for threads in (1, 2, 3, 1):
-        monkeypatch.setattr(feature_test, "worker_count", lambda t=threads: t)
+        monkeypatch.setattr(classify, "worker_count", lambda t=threads: t)
         r = detect(points)
         runs.append((r.is_feature, r.kind, r.angle))
     for other in runs[1:]:
-        for a, b in zip(runs[0], other):
+        for a, b in zip(runs[0], other, strict=True):
             assert np.array_equal(a, b)
 
 

@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 
 from core import Parameters, detect
-from core import shapes
-from core.analysis import significant_clusters
-from core.clustering import average_linkage_labels, cluster_lines
-from core.flatness import is_flat, line_deviation
-from core.gauss_map import line_distances, triangle_lines
-from core.neighbourhoods import nearest_neighbours
-
+from core.detect.analysis import significant_clusters
+from core.detect.clustering import average_linkage_labels, cluster_lines
+from core.detect.flatness import is_flat, line_deviation
+from core.detect.gauss_map import line_distances, triangle_lines
+from core.detect.neighbourhoods import nearest_neighbours
+from core.evaluation import shapes
 from testdata import REPO, random_line_sets, scipy_clusters
 
 
@@ -23,7 +22,7 @@ def _lines_at(points, index, k, min_sine=0.17):
 
 
 def _same_partition(a, b):
-    pairs = set(zip(a.tolist(), b.tolist()))
+    pairs = set(zip(a.tolist(), b.tolist(), strict=True))
     return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
 
 
@@ -201,8 +200,8 @@ def test_bad_parameters_are_refused_with_a_reason():
 def test_exact_clouds_are_told_from_noisy_ones():
     """Samples exactly on planes share triangle normals; any noise breaks
     every such tie (Parameters.exact_line_deg)."""
-    from core.neighbourhoods import normalised_frame
-    from core.noise import exact_share
+    from core.detect.neighbourhoods import normalised_frame
+    from core.detect.noise import exact_share
     d = Parameters()
     def share(points):
         frame = normalised_frame(points)
@@ -236,14 +235,14 @@ def test_exact_clouds_take_their_own_cluster_share():
 
 
 def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
-    """core/gap_fill.py: on a plane sampled at random, the samples near the
+    """core/detect/gap_fill.py: on a plane sampled at random, the samples near the
     line y = 0 are the detections, with holes cut into them; the filling
     closes most of the holes (pooled over three samplings, since a hole
     holds only about six samples on the line), adds nothing beyond the
     line's ends or far from it, and leaves a blob of detections (no line)
     alone."""
-    from core.gap_fill import fill_gaps
-    from core.neighbourhoods import local_spacing
+    from core.detect.gap_fill import fill_gaps
+    from core.detect.neighbourhoods import local_spacing
     d = Parameters()
     closed = []
     for seed in (3, 4, 5):
@@ -322,7 +321,7 @@ def test_every_feature_on_an_irregular_box_gets_an_angle():
 
 def test_one_face_split_finds_edge_samples_whose_other_face_smears():
     """On a box sampled uniformly at random, a sample a fraction of a spacing
-    beside an edge sees only its own face as a cluster (feature_test.
+    beside an edge sees only its own face as a cluster (classify.
     _one_face_split). Pooled over three samplings, the test lifts the recall
     of the samples within half a spacing of an edge (measured 0.727 / 0.757 /
     0.701 without, 0.846 / 0.822 / 0.845 with); the points it adds lie on
@@ -411,11 +410,12 @@ def _noisy_sheets(noise_spacings: float, seed: int = 1):
 
 
 def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
-    """core/folds.py: the rims of a plate thinner than the neighbourhood,
+    """core/detect/folds.py: the rims of a plate thinner than the neighbourhood,
     where the Gauss map sees one line for both sides; not the border of one
     open sheet, which is one-sided too but has one sheet."""
     from scipy.spatial import cKDTree
-    from core.folds import fold_points
+
+    from core.detect.folds import fold_points
     d = Parameters()
     (plate, flat, cylinder), size, h = _noisy_sheets(0.9)
 

@@ -32,7 +32,8 @@ def test_manifest_builds_validates_and_ships_only_what_blender_needs(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     names = zipfile.ZipFile(zips[0]).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
-    assert "core/detector.py" in names and "operators/__init__.py" in names
-    for banned in ("tests/", ".venv/", ".ci/", ".cache/", "bench/", "Makefile", ".git"):
+    assert "core/detect/detector.py" in names and "operators/__init__.py" in names
+    for banned in ("tests/", ".venv/", ".ci/", ".cache/", "bench/", "tools/", "docs/", "Makefile",
+                   ".git", ".ruff_cache/", "README.md", "core/evaluation/"):
         assert not any(n.startswith(banned) for n in names), banned
     assert not any("__pycache__" in n for n in names)

@@ -34,7 +34,8 @@ def scipy_clusters(lines, valid, sigma):
     import numpy as np
     from scipy.cluster.hierarchy import fcluster, linkage
     from scipy.spatial.distance import squareform
-    from core.gauss_map import line_distances
+
+    from core.detect.gauss_map import line_distances
     d = line_distances(lines[None], valid[None])[0][np.ix_(valid, valid)]
     np.fill_diagonal(d, 0.0)
     return fcluster(linkage(squareform(d, checks=False), "average"), sigma, "distance")

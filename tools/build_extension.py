@@ -36,7 +36,7 @@ STAGE = os.path.join(REPO, "build", "extension")
 
 #: The wheels per embedded Python: (package, version, required). scipy is
 #: required. numba and its llvmlite run the compiled kernels
-#: (core/numba_kernels.py): numba 0.67 imports against numpy 1.22 to 2.5,
+#: (core/detect/numba_kernels.py): numba 0.67 imports against numpy 1.22 to 2.5,
 #: which covers Blender 4.2's 1.24.3 as well as 5.x's numpy 2. They are
 #: optional: where a platform has no wheel (numba ships none for Intel
 #: Macs), that zip leaves both out and the detector runs its numpy path,
@@ -197,8 +197,11 @@ def build(out: str, platforms: list[str]) -> list[str]:
         if shipped != sorted(wheels[platform]):
             raise SystemExit(f"error: {os.path.basename(path)} holds {shipped}, "
                              f"not {sorted(wheels[platform])}")
-        if any(os.path.basename(n).startswith("numpy") for n in zipfile.ZipFile(path).namelist()):
+        names = zipfile.ZipFile(path).namelist()
+        if any(os.path.basename(n).startswith("numpy") for n in names):
             raise SystemExit(f"error: {os.path.basename(path)} bundles numpy")
+        if any(n.startswith("core/evaluation/") for n in names):
+            raise SystemExit(f"error: {os.path.basename(path)} ships core/evaluation/")
         size = os.path.getsize(path) / 2 ** 20
         print(f"{path}  {size:.1f} MiB  " + ", ".join(shipped))
         zips.append(path)

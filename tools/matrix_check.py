@@ -34,8 +34,9 @@ sys.path[:0] = [REPO, os.path.join(REPO, "tests")]
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from blender_scenes import ADDON_MODULE as ADDON, attribute, cloud_object, subdivided_cube  # noqa: E402
-from core import shapes  # noqa: E402
+from blender_scenes import ADDON_MODULE as ADDON  # noqa: E402
+from blender_scenes import attribute, cloud_object, subdivided_cube
+from core.evaluation import shapes  # noqa: E402
 
 
 def check(failures: list, ok: bool, what: str) -> None:
@@ -57,7 +58,7 @@ def run(zip_path: str) -> dict:
     check(failures, scipy.__file__.startswith(RESOURCES), "scipy is the bundled wheel")
     import scipy.spatial  # noqa: F401  (the compiled part the detector uses)
     # The compiled kernels, from the bundled numba where the zip has it.
-    kernels = importlib.import_module(ADDON + ".core.kernels")
+    kernels = importlib.import_module(ADDON + ".core.detect.kernels")
     info["kernels"] = kernels.backend()
     if any(n.startswith("wheels/numba-") for n in zipfile.ZipFile(zip_path).namelist()):
         import numba

@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from .clustering import COSINE_SLACK
+from .gauss_map import COSINE_SLACK
 
 njit = numba.njit(nogil=True, cache=True, error_model="numpy")
 

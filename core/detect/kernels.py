@@ -16,7 +16,7 @@ profiled on the 100k benchmark cloud, the clustering costs 0.73 ms a point
 in numpy and about 0.1 ms compiled (README, Speed).
 
 The kernels release the GIL (``nogil``), so the feature test's threads
-(core/feature_test.py) run them on every core; numba's own parallel layer is
+(core/detect/classify.py) run them on every core; numba's own parallel layer is
 not used, since its default thread pool may not be entered from several
 threads at once.
 """
@@ -26,8 +26,7 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 
-from .progress import call_polling
-
+from ..progress import call_polling
 
 ENV = "SHARP_FEATURES_KERNELS"
 

@@ -27,7 +27,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import kernels
-from .gauss_map import line_distances
+from .gauss_map import COSINE_SLACK, line_distances
 
 #: Points per call of the compiled clustering between two ticks.
 COMPILED_CHUNK = 32
@@ -141,11 +141,6 @@ def cluster_sizes(labels: np.ndarray, valid: np.ndarray) -> np.ndarray:
 #: CAD faces are exactly planar, so their many triangles give equal lines.
 DUPLICATE_ANGLE = 1e-9
 
-
-#: Pairs whose cosine is within this of cos σ count as edges too: the graph
-#: may only be coarser than the clustering (a larger component is still
-#: exact), never finer, whatever the rounding of arccos.
-COSINE_SLACK = 1e-12
 
 
 def threshold_components(rep, owner, slot, first, groups, sigma,

@@ -139,7 +139,7 @@ def random_box(n: int = 20000, size: tuple = (4.0, 3.0, 1.2), seed: int = 0):
     areas = np.array([size[u] * size[v] for (u, v), _, _ in faces])
     counts = rng.multinomial(n, areas / areas.sum())
     out = []
-    for ((u, v), w, value), m in zip(faces, counts):
+    for ((u, v), w, value), m in zip(faces, counts, strict=True):
         pts = np.empty((m, 3))
         pts[:, u] = rng.random(m) * size[u]
         pts[:, v] = rng.random(m) * size[v]

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .feature_test import test_points
+from ..progress import Progress
+from .classify import classify_points
 from .parameters import Parameters
-from .progress import Progress
 
 
 class LevelCache:
@@ -52,7 +52,7 @@ class LevelCache:
         todo = which[~self.known[level, which]]
         if todo.size:
             k, sigma = self.levels[level]
-            self.store(level, todo, test_points(self.points, self.neighbours, self.spacing, todo,
+            self.store(level, todo, classify_points(self.points, self.neighbours, self.spacing, todo,
                                                 k, sigma, self.params, self.progress))
 
 

@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from .detector import detect
+from ..detect.detector import detect
+from ..detect.parameters import Parameters
+from ..formats.points import read_ply_table, read_points
 from .metrics import precision_recall_mcc
-from .parameters import Parameters
-from .pointio import read_ply_table, read_points
 
 SETS = {
     "abc": "abc/GT",

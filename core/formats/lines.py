@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from .pointio import InputError
+from .points import InputError
 
 
 def write_lines_obj(path: str, vertices: np.ndarray, lines: list, comment: str = "") -> None:

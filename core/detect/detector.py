@@ -18,18 +18,17 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..memory import check_fits
+from ..progress import Cancelled, Progress
 from . import kernels
 from .adaptive import LevelCache, refine
-from .feature_test import test_points
-from .gap_fill import fill_gaps
 from .analysis import KIND_CORNER, KIND_EDGE
-from .neighbourhoods import (local_spacing, nearest_neighbours, normalised_frame,
-                             strided_neighbours)
-from .memory import check_fits
+from .classify import classify_points
 from .folds import fold_points
+from .gap_fill import fill_gaps
+from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame, strided_neighbours
 from .noise import choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
-from .progress import Cancelled, Progress
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
 
@@ -234,7 +233,7 @@ def detect(points, params: Parameters = Parameters(),
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, tests, prog)
     everyone = np.arange(n)
-    first = test_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
+    first = classify_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
                         tests, prog, flatness=flatness)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()

@@ -18,6 +18,12 @@ from functools import lru_cache
 
 import numpy as np
 
+#: Two Gauss-map lines whose cosine is within this of cos σ count as closer
+#: than σ, in the clustering's graph (clustering.py) and in the compiled
+#: kernels alike: the graph may only be coarser than the clustering (a larger
+#: component is still exact), never finer, whatever the rounding of arccos.
+COSINE_SLACK = 1e-12
+
 
 @lru_cache(maxsize=64)
 def pair_indices(k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -144,7 +144,7 @@ class Parameters:
     min_split_gain: float = 3.0
     #: A point whose Gauss map holds one face only is tested for a second
     #: face among its neighbours further than this many local spacings from
-    #: the first face's plane (feature_test._one_face_split); 0 turns it off.
+    #: the first face's plane (classify._one_face_split); 0 turns it off.
     #: Our addition, for irregular samples. Measured, on against off: recall
     #: of a uniformly random box's samples within half a spacing of an edge
     #: 0.846 / 0.822 / 0.845 against 0.727 / 0.757 / 0.701 (seeds 0–2);

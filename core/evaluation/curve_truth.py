@@ -36,7 +36,7 @@ def abc_curves(yml_path: str) -> list[tuple[bool, np.ndarray]]:
                for m in _INDICES.finditer(text)]
     if len(sharp) != len(indices):
         raise ValueError(f"{yml_path}: {len(sharp)} sharp flags but {len(indices)} vert_indices lists")
-    return list(zip(sharp, indices))
+    return list(zip(sharp, indices, strict=True))
 
 
 _VECTOR = r"\[([^\]]*)\]"

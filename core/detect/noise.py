@@ -32,14 +32,13 @@ the surface before the Gauss map is built.
 from __future__ import annotations
 
 import numpy as np
-
 from scipy.spatial import cKDTree
 
+from ..threads import for_each_block
 from . import kernels
 from .flatness import line_deviation
 from .gauss_map import pair_indices, triangle_lines
 from .neighbourhoods import strided_neighbours
-from .threads import for_each_block
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
 SAMPLE_POINTS = 4000
@@ -99,7 +98,7 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
                 tick()
             deviations.append(line_deviation(lines, valid & (J < k)))
     out = {}
-    for k, dev in zip(order, deviations):
+    for k, dev in zip(order, deviations, strict=True):
         dev = dev[np.isfinite(dev)]
         out[k] = float(np.quantile(dev, quantile)) if dev.size else 0.0
     return out

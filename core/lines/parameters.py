@@ -1,4 +1,4 @@
-"""The feature-line parameters (core/feature_lines.py), in one place.
+"""The feature-line parameters (core/lines/), in one place.
 
 Every length is in units of the cloud's sample spacing h (the median
 spacing, ``neighbourhoods.typical_spacing``), so the defaults suit any scale

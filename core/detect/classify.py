@@ -9,17 +9,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import (KIND_CORNER, KIND_EDGE, KIND_NONE, dihedral_angles, distinct_face_mask,
-                       distinct_faces, edge_distance, face_extent_ok, face_normals,
-                       face_one_sided, face_planes, face_votes, significant_clusters,
-                       split_gain)
+from ..progress import Progress
+from ..threads import for_each_block, worker_count
 from . import kernels
+from .analysis import (
+    KIND_CORNER,
+    KIND_EDGE,
+    KIND_NONE,
+    dihedral_angles,
+    distinct_face_mask,
+    distinct_faces,
+    edge_distance,
+    face_extent_ok,
+    face_normals,
+    face_one_sided,
+    face_planes,
+    face_votes,
+    significant_clusters,
+    split_gain,
+)
 from .clustering import cluster_lines
 from .flatness import flat_points, is_flat
 from .gauss_map import triangle_lines
 from .parameters import Parameters
-from .progress import Progress
-from .threads import for_each_block, worker_count
 
 #: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point):
 #: about 1,400 points at k = 20. Large enough that the clustering finds many
@@ -29,7 +41,7 @@ BLOCK_BYTES = 6 * 2 ** 20
 
 
 @dataclass
-class TestResult:
+class Classification:
     """Per tested point: feature or not, kind (0/1/2), dihedral angle (°), and
     whether it passed the flatness test (only set when that test ran)."""
     is_feature: np.ndarray
@@ -43,9 +55,9 @@ def block_size(k: int) -> int:
     return max(16, BLOCK_BYTES // (24 * n))
 
 
-def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
+def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                 which: np.ndarray, k: int, sigma: float, params: Parameters,
-                progress: Progress, flatness: float | None = None) -> TestResult:
+                progress: Progress, flatness: float | None = None) -> Classification:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
     points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
@@ -58,13 +70,13 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
     kind = np.zeros(m, dtype=np.int8)
     angle = np.full(m, 180.0, dtype=np.float32)
     flat = np.zeros(m, dtype=bool)
-    out = TestResult(feat, kind, angle, flat)
+    out = Classification(feat, kind, angle, flat)
     step = block_size(k)
     blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
 
     def run(block):
         progress.tick(block[0] / max(m, 1))
-        _test_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
+        _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
                     flatness, out)
 
     for_each_block(run, blocks, worker_count())  # a name tests may patch
@@ -72,9 +84,9 @@ def test_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
     return out
 
 
-def _test_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                flatness, result: TestResult) -> None:
-    """test_points on which[start:stop], written into result's arrays."""
+def _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
+                flatness, result: Classification) -> None:
+    """classify_points on which[start:stop], written into result's arrays."""
     start, stop = block
     feat, kind, angle, flat = result.is_feature, result.kind, result.angle, result.flat
     sel = slice(start, stop)
@@ -189,7 +201,7 @@ def _creases(offsets, normals, edge_faces, votes, hit, params: Parameters):
 
 
 def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
-                    params: Parameters, result: TestResult, progress: Progress) -> None:
+                    params: Parameters, result: Classification, progress: Progress) -> None:
     """The points whose Gauss map holds one face only, tested for a second
     face among the neighbours off that face's plane. Our addition, for
     irregular samples (``Parameters.one_face_residual``).
