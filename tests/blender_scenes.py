@@ -8,8 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-#: The installed extension's module: the user_default repository, id sharp_features.
-ADDON_MODULE = "bl_ext.user_default.sharp_features"
+from tools.blender_harness import ADDON_MODULE  # noqa: F401  (the test modules import it from here)
 
 
 def link_object(bpy, name: str, data, active: bool = True):
@@ -39,16 +38,30 @@ def busy_points() -> np.ndarray:
     return shapes.jitter(points, 0.4, seed=0)
 
 
+def addon_module(name: str):
+    """A module of the installed, enabled add-on, e.g. "operators.detect"."""
+    import importlib
+    return importlib.import_module(f"{ADDON_MODULE}.{name}")
+
+
 def detector_props(**overrides):
     """The detect operator's properties at the core's defaults, as a plain
-    namespace (for operators.detect.prepare and friends)."""
-    from core.detect.parameters import Parameters
-    d = Parameters()
-    values = dict(method=d.method.upper(), k=d.k, sigma=d.sigma, sigma_max=d.sigma_max,
-                  k_min=d.k_min, max_iterations=d.max_iterations,
-                  candidate_share=d.candidate_share, max_clusters=d.max_clusters,
-                  flatness_deg=d.flatness_deg, max_dihedral_deg=d.max_dihedral_deg,
-                  select=False, mark_edges="NONE")
+    namespace (for operators.detect.prepare and friends); the installed
+    add-on's names, so a new parameter needs no edit here."""
+    settings = addon_module("operators.detection_settings")
+    values = dict(settings.property_values(settings.Parameters()), select=False,
+                  mark_edges="NONE")
+    values.update(overrides)
+    return SimpleNamespace(**values)
+
+
+def line_props(**overrides):
+    """The Feature Lines operator's properties at the core's defaults, as a
+    plain namespace (for operators.lines.prepare_lines)."""
+    line_settings = addon_module("operators.line_settings")
+    d = line_settings.LineParameters()
+    values = {name: getattr(d, name) for name in line_settings.LINE_PARAMETER_NAMES}
+    values.update(output="CURVE", bevel=0.0, redetect=False)
     values.update(overrides)
     return SimpleNamespace(**values)
 

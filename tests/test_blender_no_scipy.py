@@ -3,21 +3,22 @@
 That happens when a platform wheel is missing, or another extension put a
 scipy built for another numpy into the shared wheel folder. Simulated here
 with a scipy package that fails to import, first on the path, in a separate
-bpy process with its own user folder.
+bpy process with its own temporary user folder (tools/blender_harness.py).
 """
 
-import os
 import subprocess
 import sys
 import textwrap
 
+from tools.blender_harness import child_environment
+
 SCRIPT = textwrap.dedent('''
-    import os, sys
+    import sys
+    from tools.blender_harness import install, use_temporary_resources
+    use_temporary_resources("sharp-features-noscipy-")
     import bpy
     import numpy as np
-    bpy.ops.extensions.package_install_files(filepath=sys.argv[1], repo="user_default",
-                                             enable_on_install=True)
-    module = "bl_ext.user_default.sharp_features"
+    module = install(sys.argv[1])
     assert module in bpy.context.preferences.addons, "registered without scipy"
     assert hasattr(bpy.types, "VIEW3D_PT_sharp_features")
     problem = sys.modules[module].operators.runtime.core_problem()
@@ -42,10 +43,8 @@ def test_addon_registers_and_explains_when_scipy_fails_to_import(extension_zip, 
     broken.mkdir(parents=True)
     (broken / "__init__.py").write_text(
         'raise ImportError("numpy.core.multiarray failed to import")\n')
-    env = dict(os.environ, PYTHONPATH=str(tmp_path / "broken"),
-               BLENDER_USER_RESOURCES=str(tmp_path / "user"))
     proc = subprocess.run([sys.executable, "-c", SCRIPT, extension_zip], capture_output=True,
-                          text=True, env=env, timeout=300)
+                          text=True, env=child_environment(str(tmp_path / "broken")), timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     lines = {line.split(" ", 1)[0]: line.split(" ", 1)[1] for line in proc.stdout.splitlines()
              if line.split(" ", 1)[0] in {"PROBLEM", "REFUSED", "WRITTEN"}}
