@@ -3,16 +3,17 @@
 Everything per block is bounded (core/detect/classify.py, core/detect/clustering.py);
 what grows with the cloud is per point: the kd-tree, the neighbour lists
 (int64, k+1 per point), the normalised copy, and the results of every
-refinement level. Measured peak on the cube-with-hole bench cloud
-(bench/speed.py): 2.7 GiB at 1M points with k = 20, so about 2.6 KiB a
-point plus a fixed ~0.4 GiB of blocks, libraries and threads.
+refinement level. The estimate is linear in the points, a per-point
+part (scaled with k above 20) plus a fixed part for blocks, libraries and
+threads, both taken from the peak that bench/speed.py measures on the
+cube-with-hole cloud (docs/results.md, Memory).
 """
 
 from __future__ import annotations
 
 import os
 
-#: Bytes a point takes at k = 20, and the fixed part (measured, see above).
+#: Bytes a point takes at k = 20, and the fixed part (from the measured peak, see above).
 BYTES_PER_POINT_K20 = 2700
 FIXED_BYTES = 400 * 2 ** 20
 

@@ -1,7 +1,7 @@
 """Blocks of work on the machine's cores, with Python threads.
 
-numpy, scipy and the compiled kernels (core/numba_kernels.py) release the
-GIL in their loops, so threads over blocks of points use every core. Each
+numpy, scipy and the compiled kernels (core/detect/numba_kernels.py) release
+the GIL in their loops, so threads over blocks of points use every core. Each
 block writes only its own slice of the output, so the results are the same
 whatever the number of threads.
 """

@@ -132,9 +132,9 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
     if not h.size:
         return
-    # The face tests below are whole-block numpy passes, each up to about
-    # 0.1 s on a block of noisy candidates: a tick between them keeps the
-    # cancel promise.
+    # The face tests below are whole-block numpy passes, each long on a
+    # block of noisy candidates: a tick between them keeps the cancel
+    # promise.
     progress.tick()
     offsets = points[nbr[h]] - points[centres[h]][:, None, :]
     votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
@@ -209,9 +209,9 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     A sample a fraction of a spacing beside an edge sees its own face as one
     tight cluster, but the triangles it spans with the other face's samples
     are tilted by its offset from that face's plane, so their lines smear and
-    no second cluster forms (on a box sampled uniformly at random, 16 % of the
-    samples within half a spacing of an edge). Here the neighbours further
-    from the plane of the one face than ``one_face_residual`` local spacings
+    no second cluster forms (many of the samples beside an edge of a box
+    sampled uniformly at random: docs/results.md, one_face_residual). Here
+    the neighbours further from the plane of the one face than ``one_face_residual`` local spacings
     plus ``one_face_noise_factor`` times the RMS height of the face's own
     neighbours above it are taken as a second face, and the point is an edge
     when the two faces pass the same tests as Gauss-map faces: spread in two

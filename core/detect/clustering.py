@@ -236,7 +236,7 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
     lines: (B, n, 3) unit vectors; valid: (B, n) bool. Returns (B, n) labels;
     two valid lines share a label exactly when they are in one cluster, and
     the label is the cluster's smallest line index. The compiled kernel
-    (core/kernels.py) computes the same where numba is available.
+    (core/detect/kernels.py) computes the same where numba is available.
     Equal lines are merged into weighted items first. Then each point's items
     are split into the connected components of their graph with an edge
     wherever two items are within σ: an average-linkage cluster at the cut

@@ -39,7 +39,7 @@ class DetectionResult:
 
     is_feature: (N,) bool; kind: (N,) int8, 0 none, 1 edge, 2 corner;
     angle: (N,) float32 dihedral angle in degrees, 180 where no feature and
-    0 on a fold (a thin sheet's rim, core/folds.py);
+    0 on a fold (a thin sheet's rim, core/detect/folds.py);
     k: (N,) int16 and sigma: (N,) float32, the neighbourhood size and
     sensitivity at which each feature was accepted (0 where no feature; a
     fold reports the fold test's k and the first level's σ);
@@ -126,7 +126,7 @@ def _may_repeat(p: np.ndarray) -> bool:
 
 
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress):
-    """The noise remedies of core/noise.py on a cloud that is not exact:
+    """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes where the noise is
     heavy), their k neighbours (strided where the noise is high), ν(k)
     at each k of the schedule ``nominal``, their plain k nearest neighbours,

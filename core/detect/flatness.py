@@ -12,9 +12,9 @@ The paper speaks of the "standard deviation of these angles". We take the
 median instead: the normal of a triangle with a short or steep edge is
 dominated by position noise, so on a noisy plane a few such lines make the
 RMS large while most lines agree; the median is what the bulk of the lines
-says (see core/noise.py for the rest of the noise handling). But an edge
-point whose neighbours lie mostly on one face has most of its lines on that
-face too, and its median passes as flat. So a point is flat only when the
+says (see core/detect/noise.py for the rest of the noise handling). But an
+edge point whose neighbours lie mostly on one face has most of its lines on
+that face too, and its median passes as flat. So a point is flat only when the
 tail of its lines agrees as well: the angle within which
 ``Parameters.flatness_tail_quantile`` (three quarters) of them lie must stay
 below ``flatness_tail_factor`` (3) times the threshold. Noise tilts a
@@ -101,7 +101,7 @@ def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: n
                 tail_factor: float) -> np.ndarray:
     """(B,) is_flat of the lines of points ``centres`` over their k nearest
     ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
-    (core/kernels.py), which builds the lines as gauss_map.triangle_lines does."""
+    (core/detect/kernels.py), which builds the lines as gauss_map.triangle_lines does."""
     dev = np.empty(len(centres))
     compiled.deviation(np.ascontiguousarray(points, dtype=np.float64),
                        np.ascontiguousarray(centres, dtype=np.int64),

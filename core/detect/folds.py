@@ -8,9 +8,8 @@ neighbourhood's share of triangles, the side is that second cluster and the
 rims are ordinary edges. Under heavy noise it is not: the side wall of a
 plate two spacings thick is two rows of samples smeared by the noise, its
 triangles scatter, and the rims look flat. The noisy ABC model 7034 of the
-PCEDNet benchmark is such a plate (6.35 mm thick at 3.2 mm spacing, moved by
-0.4 spacings along the normal): the clustering finds none of its 574 sharp
-points.
+PCEDNet benchmark is such a plate, and the clustering alone finds none of
+its sharp points (docs/results.md, fold_k).
 
 At a scale larger than the plate's thickness its rim is the boundary of a
 two-sheeted surface. Three measures over the ``k`` nearest neighbours find
@@ -26,9 +25,8 @@ it without the triangles:
   uniform disc of radius R has λ1 + λ2 = R²/2); the sheet's is 6 / r6²,
   with r6 the distance to the 6th nearest neighbour, which lies on the
   same sheet while the sheets are more than about 1.5 spacings apart. One
-  sheet gives a ratio of 1, two give 2 (measured: 1.0 to 1.2 on noisy open
-  sheets up to a noise of 1.5 spacings, 1.8 to 2.0 on noisy plates two
-  spacings thick);
+  sheet gives a ratio of 1, two give 2 (noise moves the measured ratios a
+  little, docs/results.md, fold_k);
 - two sheets, by shape: the neighbours' distances from the plane have a low
   kurtosis (fourth moment over the squared second): 3 for one sheet with
   Gaussian noise, less for two sheets (1 for two exact ones). Uniform noise
@@ -40,21 +38,17 @@ kurtosis are taken as their medians over the point's neighbours: the shape
 of the surface around it. Only all three together: one sheet's open border
 (a scan's edge) is one-sided but has one sheet; a plate's interior has two
 sheets but is not one-sided; a noisy box's 90° edge is not one-sided at
-this scale (measured: no point of Table 2's cube with a hole passes the
-offset at 0.8 to 2 % noise).
+this scale.
 
 Where it fails: when the noise reaches the plate's thickness, a plate and
-one thick noisy sheet are the same cloud. Measured on a noisy open sheet,
-20,000 uniform random samples, noise uniform in a ball of radius r
-spacings: no false fold at r = 0.9, 12 of its 1,010 border points at
-r = 1.5, a third of them at r = 2.
+one thick noisy sheet are the same cloud, and a noisy open sheet's border
+starts to fire (docs/results.md, fold_k, for where).
 
-It runs only on the heavily noisy clouds that core/noise.py projects. On an
-exact or mildly noisy cloud a curved open sheet also has a low kurtosis
+It runs only on the heavily noisy clouds that core/detect/noise.py projects.
+On an exact or mildly noisy cloud a curved open sheet also has a low kurtosis
 (the heights of a paraboloid over a disc are uniform, kurtosis 1.8), so its
-border would fire (measured: 239 points of SHREC'19 model 14, none sharp),
-and the Gauss map sees the plates' side walls there anyway (clean 7034:
-MCC 0.92).
+border would fire, and the Gauss map sees the plates' side walls there
+anyway.
 """
 
 from __future__ import annotations
@@ -80,7 +74,7 @@ def _plane_moments(points: np.ndarray, nb: np.ndarray):
     centre = q.mean(axis=1)
     x = q - centre[:, None, :]
     # matmul, not einsum, and h² squared, not h ** 4: about twice as fast
-    # over the block (measured, 8192 points at k = 60).
+    # over the block (docs/results.md, Speed).
     var, vec = np.linalg.eigh(np.matmul(x.transpose(0, 2, 1), x) / nb.shape[1])
     normal = vec[:, :, 0]
     off = points[nb[:, 0]] - centre

@@ -9,15 +9,12 @@ accepted neighbours form a line (one principal direction), it lies within
 lines are not extended past their ends), and near one of them. Repeated a
 few rounds, a hole closes from both sides.
 
-It runs on every cloud that is not exact (Parameters.exact_line_deg).
-Measured on the PCEDNet benchmark (README, Results): SHREC mean MCC 0.480
-without, 0.507 with; noisy ABC 0.332 without, 0.360 with (before the
-refinement rules and the folds); the clean ABC set 0.829 either way, its
-four curved, inexact parts included. A first version without the bound on
-the reach took points midway between two parallel lines (ABC model 7022:
-precision 1.00 to 0.72) and the ABC mean to 0.807. Exact clouds keep their
-holes: there no sample lies close enough to the feature (the ABC labels
-have the same holes), and filling them only adds points beside the line.
+It runs on every cloud that is not exact (Parameters.exact_line_deg). The
+bound on the reach keeps points midway between two parallel lines out,
+which a first version without it took. Exact clouds keep their holes: there
+no sample lies close enough to the feature (the ABC labels have the same
+holes), and filling them only adds points beside the line. What it gains
+on the benchmark, and the settings tried: docs/results.md, gap_distance.
 """
 
 from __future__ import annotations

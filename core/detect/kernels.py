@@ -4,16 +4,16 @@ Gauss map clustering (§3, eq. 3–4), per point, with numba.
 numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
 not (a numpy numba does not support, an unbundled install), it returns None
-and the numpy paths in core/flatness.py and core/clustering.py run. Both give
-the same results; tests compare them on random and real neighbourhoods.
+and the numpy paths in core/detect/flatness.py and core/detect/clustering.py
+run. Both give the same results; tests compare them on random and real
+neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 
 Why compiled: both stages are a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
 whole-array passes per block (one per merge round of the clustering), and on
-noisy clouds it spends more time in that bookkeeping than in arithmetic;
-profiled on the 100k benchmark cloud, the clustering costs 0.73 ms a point
-in numpy and about 0.1 ms compiled (README, Speed).
+noisy clouds it spends more time in that bookkeeping than in arithmetic
+(the profiles before and after: docs/results.md, Speed).
 
 The kernels release the GIL (``nogil``), so the feature test's threads
 (core/detect/classify.py) run them on every core; numba's own parallel layer is
@@ -62,13 +62,13 @@ def _try_each(k) -> None:
 
 
 def load(tick=None):
-    """The compiled kernels (the module core/numba_kernels.py, its machine
-    code loaded), or None where numba is missing, fails, or is turned off.
+    """The compiled kernels (the module core/detect/numba_kernels.py, its
+    machine code loaded), or None where numba is missing, fails, or is turned off.
     The detector calls this once on a helper thread at its start, so that
     the loading overlaps the kd-tree work, which releases the GIL.
 
     tick: called about every 0.05 s while the loading is still going on
-    (0.3 to 0.5 s from numba's cache, 5 s for a first compile), so that a
+    (a first compile takes seconds, docs/results.md, In Blender), so that a
     caller's cancel check keeps its 0.2 s promise; it may raise to stop the
     wait (the loading itself goes on and is cached)."""
     if os.environ.get(ENV, "").strip().lower() in ("numpy", "0", "off", "no"):

@@ -30,8 +30,8 @@ def normalised_frame(points: np.ndarray) -> np.ndarray:
 QUERY_CHUNK = 32768
 #: ... and at most this many neighbour ranks per call in all (QUERY_CHUNK
 #: points at k = 20): a strided query that reaches the 320th neighbour takes
-#: proportionally fewer points per call (measured: 0.6 s a call at 32,768
-#: points, against the 0.2 s cancel promise).
+#: proportionally fewer points per call, or one call would outlast the 0.2 s
+#: cancel promise (docs/results.md, In Blender).
 QUERY_RANKS = QUERY_CHUNK * 21
 
 
@@ -87,7 +87,7 @@ def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray
 
     A neighbourhood of the same size k spread over a larger disc: its
     triangles are about √stride times longer, so position noise tilts their
-    normals that much less (see core/noise.py). stride 1 is the plain kNN.
+    normals that much less (see core/detect/noise.py). stride 1 is the plain kNN.
     """
     ranks = [1 + stride * j for j in range(1, k + 1)]      # rank 1 is the point itself
     idx = _chunked_query(tree, query, ranks, k, tick)

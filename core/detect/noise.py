@@ -22,8 +22,8 @@ unchanged. The clustering never uses a σ below
 
 Two further steps act only on noisier clouds. Above ``noise_target_deg`` the
 k neighbours are spread over a wider disc (:func:`choose_stride`). Above
-``heavy_noise_deg`` (the noisy ABC benchmark set: ν ≈ 25°, against 0 to 5°
-for the clean CAD parts and 5 to 10° for the SHREC scans) every point is
+``heavy_noise_deg`` (the noisy ABC benchmark set, but not the clean CAD
+parts or the SHREC scans: docs/results.md, heavy_noise_deg) every point is
 first projected once onto the least-squares plane of its nearest neighbours
 (:func:`project_to_local_planes`), which removes most of the noise across
 the surface before the Gauss map is built.
@@ -184,7 +184,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     out = np.empty_like(points)
     n = len(points)
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
-    step = 16384  # a block takes about 0.07 s: ticks well inside the 0.2 s cancel promise
+    step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
     for start in range(0, n, step):
         if tick is not None:
             tick()

@@ -1,5 +1,5 @@
-"""The numba kernels behind core/kernels.py (see there). Importing this
-module imports numba; nothing else in core/ does.
+"""The numba kernels behind core/detect/kernels.py (see there). Importing
+this module imports numba; nothing else in core/ does.
 
 Every kernel is the numpy stage it replaces, operation for operation, so
 that its results are the same: the lines of gauss_map.triangle_lines, the

@@ -3,7 +3,9 @@
 Every field names where its default comes from: a section of Weber, Hahmann &
 Hagen, "Sharp Feature Detection in Point Clouds" (SMI 2010), or, where the
 paper leaves a value open, the reason for ours. Angles are radians unless the
-name ends in ``_deg``.
+name ends in ``_deg``; lengths are in local sample spacings. The measurements
+that chose our values are in docs/results.md, "Parameter ablations and
+measured alternatives", under each parameter's name.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ class Parameters:
     #: is refined ("a value of 30 % of neighborhood size worked well"). It
     #: holds at the start k and is scaled by sqrt(k_start / k) as k shrinks,
     #: since a feature line's own share of a neighbourhood grows that way
-    #: (core/adaptive.py).
+    #: (core/detect/adaptive.py).
     candidate_share: float = 0.30
     #: ... unless the candidates there already form one row of samples: their
     #: spread across their principal direction (the square root of the middle
@@ -59,18 +61,11 @@ class Parameters:
     #: A candidate that fails its test at a refinement level is removed only
     #: if it fails at the next this many levels too (0: at once, as in the
     #: paper's pseudocode). Our addition: on uneven samples the test flips
-    #: between neighbouring levels on true features (NH-Rep 00007974_5: most
-    #: of its lost feature points failed at level 1 or 2, where k is one or
-    #: two smaller). Measured with 0 / 1 / 2 / 3 levels: PCEDNet mean MCC
-    #: ABC 0.793 / 0.796 / 0.801 / 0.806, SHREC 0.435 / 0.450 / 0.460 /
-    #: 0.467, noisy ABC 0.360 / 0.368 / 0.373 / 0.377; but Table 2's noisy
-    #: cube drifts off the edges (mean distance 0.191 / 0.198 / 0.198 / 0.203
-    #: spacings, the issue allows 0.2) and the NH-Rep lines' precision falls
-    #: (0.914 / 0.905 / 0.889 / 0.883). Those stray points were planes split
-    #: into two clusters; with ``edge_min_angle_factor`` they are no edge,
-    #: and confirming over every remaining level (30, more than the schedule
-    #: holds) gives ABC 0.829, SHREC 0.480, noisy ABC 0.379, Table 2 0.185
-    #: and NH-Rep precision 0.943 (README, Results).
+    #: between neighbouring levels on true features. 30 is more than the
+    #: schedule holds, so a failure must hold at every remaining level; the
+    #: planes split into two clusters that this would let through are no
+    #: edge by ``edge_min_angle_factor`` (docs/results.md,
+    #: refine_confirm_levels).
     refine_confirm_levels: int = 30
     #: "The existence of only one or no other feature candidate in the
     #: neighborhood indicates that the candidate is ... an outlier" (§4.3): a
@@ -81,21 +76,17 @@ class Parameters:
     #: Flatness threshold: the lines' RMS angle to their median direction.
     #: "15 %, which corresponds to an angle of about 13°" (15 % of 90° = 13.5°).
     flatness_deg: float = 13.5
-    #: Our addition to the flatness test (core/flatness.py): a point is flat
-    #: only if also this share of its lines lie within ``flatness_tail_factor``
-    #: times the threshold of their principal direction; 0 for the factor
-    #: turns it off. We take the lines' median angle where the paper takes
-    #: their standard deviation, which a few noisy lines inflate; but the
-    #: median also passes an edge point whose neighbours lie mostly on one
-    #: face: on PCEDNet ABC 7041, 267 of its 1,136 sharp points, among them
-    #: 66 % of the points exactly on a flange's outer rim (a 90° edge), were
-    #: flat, and the rim was missed. Their lines' angle at three quarters
-    #: was 73° or more; on the cube with a hole moved by 0.4 % noise, 22 of
-    #: the 14,727 points flat by their median reach 40° (none 60°).
-    #: PCEDNet means, off against on: ABC 0.858 / 0.871 (7041 0.855 /
-    #: 0.998), SHREC 0.508 / 0.508, noisy ABC 0.540 / 0.540. ABC stays
-    #: 0.871 with a factor of 2 or 4 and a share of 0.65 or 0.9 (SHREC 0.508
-    #: to 0.512); a smaller factor leaves more noisy points to cluster.
+    #: Our addition to the flatness test (core/detect/flatness.py): a point
+    #: is flat only if also this share of its lines lie within
+    #: ``flatness_tail_factor`` times the threshold of their principal
+    #: direction; 0 for the factor turns it off. We take the lines' median
+    #: angle where the paper takes their standard deviation, which a few
+    #: noisy lines inflate; but the median also passes an edge point whose
+    #: neighbours lie mostly on one face, and a second face tilts a quarter
+    #: of the lines far beyond the threshold, which noise almost never does.
+    #: Three quarters and 3 times: the PCEDNet means barely move around them; a
+    #: smaller factor leaves more noisy points to cluster (docs/results.md,
+    #: flatness_tail_quantile).
     flatness_tail_quantile: float = 0.75
     flatness_tail_factor: float = 3.0
     #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
@@ -115,13 +106,8 @@ class Parameters:
     #: ... and on an exact cloud (see ``exact_line_deg``) this share instead.
     #: Without noise a small cluster is more often a narrow face that few
     #: neighbours sample (a bead, a chamfer, a strip between two creases).
-    #: Measured, everything else at the defaults, for 0.3 / 0.25 / 0.15:
-    #: PCEDNet ABC mean MCC 0.790 / 0.793 / 0.798; NH-Rep 00007974_5's lines
-    #: cover 0.670 / 0.674 / 0.740 of its sharp vertices, at precision
-    #: 0.896 / 0.911 / 0.905. Below 0.25 the lines fragment: a Poisson-sampled
-    #: box gives 22 / 21 / 29 lines for its 12 edges, the demo part 31 / 29 /
-    #: 39 (with the line settings of then). Noisy clouds keep 0.3: at 0.15
-    #: the noisy ABC mean falls from 0.332 to 0.319.
+    #: 0.25: lower scores higher on ABC but fragments the feature lines, and
+    #: noisy clouds keep 0.3 (docs/results.md, min_cluster_relative_exact).
     min_cluster_relative_exact: float = 0.25
     #: A cluster is a face only when its neighbours spread in two directions:
     #: the second principal variance of their positions at least this share of
@@ -145,35 +131,22 @@ class Parameters:
     #: A point whose Gauss map holds one face only is tested for a second
     #: face among its neighbours further than this many local spacings from
     #: the first face's plane (classify._one_face_split); 0 turns it off.
-    #: Our addition, for irregular samples. Measured, on against off: recall
-    #: of a uniformly random box's samples within half a spacing of an edge
-    #: 0.846 / 0.822 / 0.845 against 0.727 / 0.757 / 0.701 (seeds 0–2);
-    #: PCEDNet ABC mean MCC 0.841 against 0.829 (7031 0.179 against 0.053);
-    #: 0.02, 0.05, 0.1 and 0.2 all give 0.841. Tangent fillets of 9 spacings
-    #: or more: no change.
+    #: Our addition, for irregular samples, where a sample beside an edge
+    #: sees the other face's lines smeared into no cluster. The value
+    #: matters little from 0.02 to 0.2 (docs/results.md, one_face_residual).
     one_face_residual: float = 0.05
     #: ... plus this many times the RMS height of the first face's own
     #: neighbours above its plane, so that noise does not make a second
-    #: face. With it the test runs on noisy clouds too: the same boxes moved
-    #: by noise uniform in a ball of 0.1 spacings, recall 0.76 / 0.77 / 0.74
-    #: to 0.91 / 0.90 / 0.87; PCEDNet means ABC 0.842, SHREC 0.509, noisy
-    #: ABC 0.534 (against 0.841 / 0.507 / 0.532 on exact clouds only);
-    #: Table 2 unchanged (δavg 0.185 at 0.8 %); 2, 3 and 4 alike.
+    #: face. With it the test runs on noisy clouds too; 2, 3 and 4 behave
+    #: alike (docs/results.md, one_face_noise_factor).
     one_face_noise_factor: float = 3.0
 
     #: A feature's faces must meet at a dihedral angle below this (degrees;
     #: 180 turns it off): 150° is a turn of 30°, Blender's default for sharp
     #: edges. Our addition: faces that meet at nearly 180° are one surface
-    #: turning gently, such as the rim of a large fillet. On the PCEDNet
-    #: clean ABC set, 82 % of the false positives of 0133 and a third of
-    #: 7031's had angles of 140° to 180°, against 0.4 % of all true
-    #: positives. Mean MCC with the bound at 180 / 165 / 160 / 155 / 150:
-    #: ABC 0.842 / 0.844 / 0.848 / 0.856 / 0.858, SHREC 0.509 / 0.509 /
-    #: 0.509 / 0.509 / 0.508 (SHREC 01's engraved curves are shallow: 0.213
-    #: to 0.177), noisy ABC 0.534 / 0.534 / 0.534 / 0.534 / 0.540. Table 1's
-    #: 140° end of the planes is kept (its widest measured angle 139.7°). The
-    #: rims of a fillet of 9 spacings: 151 / 102 (160) / 8 (150) features.
-    #: The NH-Rep lines: coverage 0.744 to 0.732, precision 0.943 to 0.919.
+    #: turning gently, such as the rim of a large fillet, where many false
+    #: positives of the clean CAD parts lie; it must stay above Table 1's
+    #: 140° end of the planes (docs/results.md, max_dihedral_deg).
     max_dihedral_deg: float = 150.0
 
     #: A corner needs three faces whose normals differ pairwise by more than
@@ -184,13 +157,12 @@ class Parameters:
     #: ... and an edge needs two faces further apart than this multiple of
     #: σ. Our addition: a sample beside an edge sees one face's lines smeared
     #: over about σ and the clustering may split them into two "faces"; such
-    #: a point passed as an edge with a dihedral angle near 180° or near 0°
-    #: (measured: 18 % of the edge features of shapes.random_box had angles
-    #: below 20° or above 140°, against the true 90°). 2 keeps Table 1's
-    #: 140° end of the planes (normals 40° apart); 3 lost 3 % of it.
+    #: a point passed as an edge with a dihedral angle near 180° or near 0°.
+    #: 2 keeps Table 1's 140° end of the planes (normals 40° apart), which 3
+    #: partly loses (docs/results.md, edge_min_angle_factor).
     edge_min_angle_factor: float = 2.0
 
-    # ---- noise floor (core/noise.py; our addition, see there for why)
+    # ---- noise floor (core/detect/noise.py; our addition, see there for why)
     #: ν(k) is this quantile, over the points, of their lines' median spread.
     noise_quantile: float = 0.25
     #: σ is never below this multiple of the lines' noise spread ν(k).
@@ -204,25 +176,20 @@ class Parameters:
     #: Where ν(k) at the plain kNN exceeds this (degrees), the points are first
     #: projected once onto the least-squares planes of their ``denoise_k``
     #: nearest neighbours. Off below it, so moderate noise and clean clouds
-    #: are untouched.
+    #: are untouched: 20° lies between the scans' noise floor and that of
+    #: the noisy benchmark set (docs/results.md, heavy_noise_deg).
     heavy_noise_deg: float = 20.0
     denoise_k: int = 16
     #: On every cloud that is not exact (see ``exact_line_deg``) the
-    #: detections' gaps along a line are filled (core/gap_fill.py): a point
-    #: within ``gap_distance`` local spacings of the line of at least
+    #: detections' gaps along a line are filled (core/detect/gap_fill.py): a
+    #: point within ``gap_distance`` local spacings of the line of at least
     #: ``gap_support`` detected neighbours, between their ends, and within
     #: ``gap_reach`` spacings of one of them, is taken too; ``gap_rounds``
     #: rounds (0: off). Our addition: on a noisy cloud each point's test is
     #: decided by the noise as much as by the surface, and a line's
-    #: detections come out dotted. Measured on the PCEDNet sets, mean MCC
-    #: without / with: SHREC 0.480 / 0.507; clean ABC 0.829 / 0.829 (its
-    #: four curved, inexact parts); noisy ABC 0.332 / 0.360 (before the
-    #: refinement rules and the folds). Without the reach, points midway
-    #: between two parallel lines 6 spacings apart were taken (ABC 7022:
-    #: 130 of them, precision 1.00 to 0.72; ABC mean 0.807); a reach of 2
-    #: spacings still took 48 (0.818), 1.5 none. The distance: 0.25 / 0.3 /
-    #: 0.35 / 0.4 / 0.5 spacings gave noisy ABC 0.351 / 0.358 / 0.360 /
-    #: 0.359 / 0.347; support 2 or 4 and 6 rounds change it by 0.005 at most.
+    #: detections come out dotted. The reach keeps points midway between two
+    #: parallel lines out; the distance is the best of those tried, and the
+    #: support and rounds matter little (docs/results.md, gap_distance).
     #: Exact clouds keep their holes: there no sample lies close enough to
     #: the feature (the ABC labels have the same holes).
     gap_distance: float = 0.35
@@ -231,8 +198,8 @@ class Parameters:
     gap_rounds: int = 3
     #: On heavily noisy clouds (those projected, see ``heavy_noise_deg``)
     #: the rims of sheets thinner than the neighbourhood are found as well
-    #: (core/folds.py): the Gauss map holds lines, so a plate's two sides
-    #: are one cluster, and its rim, whose side wall the noise scatters,
+    #: (core/detect/folds.py): the Gauss map holds lines, so a plate's two
+    #: sides are one cluster, and its rim, whose side wall the noise scatters,
     #: looks flat. Over its ``fold_k`` nearest neighbours a point is on such
     #: a rim when their centroid lies off it in their plane by at least
     #: ``fold_min_offset`` of their RMS radius there (0 inside a sheet, 0.75
@@ -240,16 +207,10 @@ class Parameters:
     #: at least ``fold_min_density_ratio`` times as densely in that plane as
     #: on the point's own sheet (one sheet: 1, two: 2) with a kurtosis of
     #: their distances from the plane of at most ``fold_max_kurtosis`` (one
-    #: sheet with Gaussian noise: 3). Our addition. Measured with the fold
-    #: test alone on the noisy PCEDNet plate 7034 (MCC 0 without), one
-    #: value changed at a time: k 40 / 60 / 80 gave 0.36 / 0.61 / 0.61;
-    #: offset 0.3 / 0.4 / 0.5 gave 0.55 / 0.61 / 0.48; density ratio 1.5 /
-    #: 1.6 / 1.7 / 1.8 gave 0.64 / 0.63 / 0.61 / 0.55, but 1.5 lets 19 % of
-    #: the border of a noisy open sheet (noise 1.5 spacings) through, 1.7
-    #: 1 %; kurtosis 2.2 / 2.5 / no bound gave 0.53 / 0.61 / 0.61, and
-    #: without it an open sheet with Gaussian noise of 2 spacings fires on
-    #: 13 % of its border, against 2 % at 2.5. 0 turns it off; otherwise at
-    #: least 6.
+    #: sheet with Gaussian noise: 3). Our addition. The values: the best on
+    #: the noisy benchmark plate that still leaves a noisy open sheet's
+    #: border alone (docs/results.md, fold_k). ``fold_k`` 0 turns the test
+    #: off; otherwise at least 6.
     fold_k: int = 60
     fold_min_offset: float = 0.4
     fold_min_density_ratio: float = 1.7
@@ -258,10 +219,9 @@ class Parameters:
     #: vertices of a CAD mesh are) when at least ``exact_cloud_share`` of the
     #: noise sample have ``exact_line_share`` of their lines repeated: another
     #: of their lines within ``exact_line_deg`` (two triangles in one plane).
-    #: Noise leaves no two triangles coplanar (measured: 0 % of the points on
-    #: every noisy cloud here, 76 to 100 % on the planar CAD parts and
-    #: meshes), and an exact cloud gets no noise floor, projection or stride:
-    #: there is no noise, and what raises its ν is structure, such as a plate
+    #: Noise leaves no two triangles coplanar (docs/results.md,
+    #: exact_line_deg), and an exact cloud gets no noise floor, projection
+    #: or stride: there is no noise, and what raises its ν is structure, such as a plate
     #: two samples thick whose neighbourhoods hold both sides, or a mesh's
     #: uneven vertices. 0.006° (1e-4 rad) is far above float32 rounding of a
     #: coordinate (about 1e-7 of the cloud, 1e-5 of a spacing) and far below

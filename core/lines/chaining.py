@@ -30,15 +30,12 @@ of the cloud's sample spacing h (so every default is scale-free):
    (the segment between them within ``gap_angle_deg`` of both ends'
    directions over ``turn_span`` h) are joined end to end: step 5 looks
    from a node over a 2 h tangent, which on sparse detections leaves a line
-   in pieces (random boxes, seeds 3–8 and two shapes: 15.5 lines for 12
-   edges on average, 13.2 with the joining); a free end left facing a
-   junction within ``junction_gap`` h ends there (free ends on those boxes:
-   7.5 a box without, 5.5 with). Pieces shorter than
-   ``min_length`` h that touch nothing are dropped. A corner node that two
-   branches pass through straight is not cut: on irregular samples the
-   detector marks stray corner points along edges (a uniformly sampled box:
-   14 to 18 corner nodes for its 8 corners), and cutting there broke one
-   edge into several lines.
+   in pieces; a free end left facing a junction within ``junction_gap`` h
+   ends there. Pieces shorter than ``min_length`` h that touch nothing are
+   dropped. A corner node that two branches pass through straight is not
+   cut: on irregular samples the detector marks stray corner points along
+   edges, and cutting there broke one edge into several lines (what each of
+   these gains: docs/results.md, Line steps; docs/method.md, Feature lines).
 8. **Smoothing.** ``smooth_iterations`` steps of Laplacian smoothing with
    fixed ends; no vertex moves further than ``smooth_tolerance`` h from its
    node, so the lines stay on the feature (the node is the mean of feature

@@ -157,8 +157,7 @@ def prune_spurs(n, edges, nodes, node_corner, length, rounds: int = 12) -> np.nd
     A corner node with one edge is the end of its line, not a junction: on
     irregular samples the detector marks stray corner points along edges,
     and counted as junctions they let a line's end be cut off round after
-    round (random boxes, seeds 3–8 and two shapes: 13.6 lines for 12 edges,
-    coverage 0.976, 5.5 free ends a box; 13.2, 0.984 and 4.5 without).
+    round (docs/results.md, Line steps).
 
     Per round only the shortest such branch of each junction goes: a twig
     beside a line must not take the line's short end with it (the spanning

@@ -30,24 +30,20 @@ class LineParameters:
     #: Free branches shorter than this are cut off (step 4).
     spur_length: float = 4.0
     #: Free ends are bridged across gaps up to this long (step 5) ... On
-    #: irregular samples the detections along a clean edge leave gaps of up
-    #: to 10 to 15 h (measured on uniformly sampled boxes), since few samples
-    #: lie on the edge itself. With 10 h instead of 6 h (and no cut at stray
-    #: corners, step 7), such a box's 12 edges give 19 to 22 lines instead of
-    #: 27 to 32, and the ABC-NEF part 35 instead of 41 for its 32 curves; the
-    #: tangent test below keeps the bridges on the feature (line precision
-    #: unchanged within 0.01 on bench/lines_report.py, except NH-Rep at k = 12:
-    #: 0.947 to 0.896).
+    #: irregular samples the detections along a clean edge leave long gaps,
+    #: since few samples lie on the edge itself; 10 h rather than 6 h gives
+    #: a uniformly sampled box far fewer lines per edge, and the tangent test
+    #: below keeps the bridges on the feature (docs/results.md, Line
+    #: parameters: gap).
     gap: float = 10.0
     #: ... when the gap lies within this angle (degrees) of the end's tangent.
     #: The same two bounds join the finished pieces whose free ends face
     #: each other (step 7).
     gap_angle_deg: float = 35.0
     #: A free end left facing a junction (a corner that two other lines
-    #: share) within this distance ends there (step 7). Measured on uniformly
-    #: random boxes (seeds 3–8, two shapes): free line ends 7.5 a box with
-    #: none of this, 6.3 / 5.5 / 4.9 with 3 / 5 / 10 h; at 10 h the NH-Rep
-    #: lines' precision fell from 0.919 to 0.896 (0.920 at 5 h).
+    #: share) within this distance ends there (step 7). Longer leaves fewer
+    #: free ends but costs line precision; 5 h keeps it (docs/results.md,
+    #: Line parameters: junction_gap).
     junction_gap: float = 5.0
     #: Chains shorter than this between two junctions are contracted (step 6).
     junction_length: float = 3.0
