@@ -14,8 +14,9 @@ wheels are downloaded once into ``.cache/wheels`` (git-ignored); a second
 build downloads nothing. The wheel and platform lists go into a generated
 copy of ``blender_manifest.toml`` in a staging folder, so that no hand-kept
 list can drift from the wheels really shipped. Blender's own extension CLI
-(inside the bpy wheel) builds with ``--split-platforms`` and validates every
-zip; then each zip is checked to hold exactly the wheels its platform needs.
+(inside the bpy wheel; tools/blender_harness.py runs it) builds with
+``--split-platforms`` and validates every zip; then each zip is checked to
+hold exactly the wheels its platform needs and nothing of core/evaluation/.
 
 Usage: python tools/build_extension.py [--out dist] [--platform linux_x64 ...]
 """
@@ -31,6 +32,10 @@ import sys
 import zipfile
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from tools.blender_harness import HarnessError, build_zip, validate_zip  # noqa: E402
+
 CACHE = os.path.join(REPO, ".cache", "wheels")
 STAGE = os.path.join(REPO, "build", "extension")
 
@@ -60,13 +65,6 @@ PLATFORMS = {
     "macos_x64": ("macosx_12_0_x86_64",),
 }
 PACKAGE_PARTS = ("__init__.py", "core", "operators", "ui")
-
-
-def _run(cmd: list[str]) -> str:
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"error: {' '.join(cmd[:4])} ... failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
-    return proc.stdout
 
 
 def _cached_wheel(package: str, version: str, python: str, platform: str) -> str | None:
@@ -164,34 +162,20 @@ def stage(wheels_by_platform: dict[str, list[str]]) -> str:
     return STAGE
 
 
-def extension_cli() -> str:
-    import bpy  # the CLI ships inside the bpy wheel; it runs with plain Python
-    return os.path.join(bpy.utils.resource_path("LOCAL"), "scripts", "addons_core", "bl_pkg",
-                        "cli", "blender_ext.py")
-
-
 def build(out: str, platforms: list[str]) -> list[str]:
     wheels = download_wheels(platforms)
     staged = stage(wheels)
-    cli = extension_cli()
-    os.makedirs(out, exist_ok=True)
-    version = re.search(r'^version\s*=\s*"([^"]+)"', open(os.path.join(staged, "blender_manifest.toml")).read(), re.M).group(1)
-    for platform in platforms:
-        old = os.path.join(out, f"sharp_features-{version}-{platform}.zip")
-        if os.path.exists(old):
-            os.remove(old)
     try:
-        _run([sys.executable, cli, "build", "--source-dir", staged, "--output-dir", out,
-              "--split-platforms"])
+        # One zip per platform of the staged manifest, which lists them in platforms' order.
+        zips = build_zip(out, source_dir=staged, split_platforms=True)
+        for path in zips:
+            validate_zip(path)
+    except (FileNotFoundError, HarnessError) as exc:
+        raise SystemExit(f"error: {exc}") from None
     finally:
         # The staged copy holds every platform's wheels (0.5 GB): the zips are what is kept.
         shutil.rmtree(staged, ignore_errors=True)
-    zips = []
-    for platform in platforms:
-        path = os.path.join(out, f"sharp_features-{version}-{platform}.zip")
-        if not os.path.exists(path):
-            raise SystemExit(f"error: the CLI wrote no {os.path.basename(path)}")
-        _run([sys.executable, cli, "validate", path])
+    for platform, path in zip(platforms, zips, strict=True):
         shipped = sorted(os.path.basename(n) for n in zipfile.ZipFile(path).namelist()
                          if n.startswith("wheels/") and n.endswith(".whl"))
         if shipped != sorted(wheels[platform]):
@@ -204,7 +188,6 @@ def build(out: str, platforms: list[str]) -> list[str]:
             raise SystemExit(f"error: {os.path.basename(path)} ships core/evaluation/")
         size = os.path.getsize(path) / 2 ** 20
         print(f"{path}  {size:.1f} MiB  " + ", ".join(shipped))
-        zips.append(path)
     return zips
 
 

@@ -1,7 +1,8 @@
 """The README's main job: the add-on, headless, on a built-in CAD-like part.
 
 1. Builds the extension zip with Blender's own extension CLI and installs it
-   into a temporary BLENDER_USER_RESOURCES, as a user's Blender would.
+   into a temporary BLENDER_USER_RESOURCES, as a user's Blender would
+   (tools/blender_harness.py; the folder is removed at exit).
 2. Makes a part in Blender from primitives and booleans (a block with a
    through hole, a slot and a boss), and samples its surface into a
    vertex-only point cloud (Geometry Nodes, Poisson disk).
@@ -20,34 +21,22 @@ Run with the repo's venv: ``.venv/bin/python tools/demo.py [--out DIR]``
 import argparse
 import contextlib
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BUILD = os.path.join(REPO, "build")
-RESOURCES = tempfile.mkdtemp(prefix="sharp-features-demo-")
-os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
+sys.path.insert(0, REPO)
+
+from tools.blender_harness import HarnessError, install_from_source, use_temporary_resources  # noqa: E402
+
+# The installed extension, removed at exit (after Blender's own exit handlers).
+RESOURCES = use_temporary_resources("sharp-features-demo-")
 
 import bpy  # noqa: E402  (after BLENDER_USER_RESOURCES, which bpy reads on import)
 
-ADDON = "bl_ext.user_default.sharp_features"
 #: The lines' bevel depth, in sample spacings: thin ink strokes over the points.
 LINE_BEVEL = 0.8
-
-
-def install_extension() -> None:
-    cli = os.path.join(bpy.utils.resource_path("LOCAL"), "scripts", "addons_core", "bl_pkg",
-                       "cli", "blender_ext.py")
-    out = tempfile.mkdtemp(prefix="sharp-features-zip-", dir=RESOURCES)
-    subprocess.run([sys.executable, cli, "build", "--source-dir", REPO, "--output-dir", out],
-                   check=True, capture_output=True)
-    (name,) = [f for f in os.listdir(out) if f.endswith(".zip")]
-    bpy.ops.extensions.package_install_files(filepath=os.path.join(out, name),
-                                             repo="user_default", enable_on_install=True)
-    assert ADDON in bpy.context.preferences.addons, "the extension did not enable"
 
 
 def _apply_boolean(target, cutter, operation: str) -> None:
@@ -166,49 +155,50 @@ def main() -> int:
     out = parser.parse_args().out
     os.makedirs(out, exist_ok=True)
     try:
-        install_extension()
-        bpy.ops.wm.read_homefile(use_empty=True)
-        part = sample_cloud(make_part())
-        bpy.context.view_layer.objects.active = part
-        t0 = time.perf_counter()
-        result = bpy.ops.object.detect_sharp_features()
-        seconds = time.perf_counter() - t0
-        if result != {"FINISHED"}:
-            print("error: detection did not finish", file=sys.stderr)
-            return 1
-        bpy.ops.object.sharp_features_display()
-        summary = dict(part.data["sharp_features_summary"])
-        blend = os.path.join(out, "demo_part.blend")
-        bpy.ops.wm.save_as_mainfile(filepath=blend)
-        png = os.path.join(out, "demo_part.png")
-        scene = bpy.context.scene
-        stage(scene)
-        render_seconds = render(scene, png)
-        print(f"part: {summary['points']} points, {summary['features']} features "
-              f"({summary['edges']} edge, {summary['corners']} corner); "
-              f"operator {seconds:.2f} s; render {render_seconds:.1f} s")
+        install_from_source(RESOURCES)
+    except (FileNotFoundError, HarnessError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    bpy.ops.wm.read_homefile(use_empty=True)
+    part = sample_cloud(make_part())
+    bpy.context.view_layer.objects.active = part
+    t0 = time.perf_counter()
+    result = bpy.ops.object.detect_sharp_features()
+    seconds = time.perf_counter() - t0
+    if result != {"FINISHED"}:
+        print("error: detection did not finish", file=sys.stderr)
+        return 1
+    bpy.ops.object.sharp_features_display()
+    summary = dict(part.data["sharp_features_summary"])
+    blend = os.path.join(out, "demo_part.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    png = os.path.join(out, "demo_part.png")
+    scene = bpy.context.scene
+    stage(scene)
+    render_seconds = render(scene, png)
+    print(f"part: {summary['points']} points, {summary['features']} features "
+          f"({summary['edges']} edge, {summary['corners']} corner); "
+          f"operator {seconds:.2f} s; render {render_seconds:.1f} s")
 
-        t0 = time.perf_counter()
-        result = bpy.ops.object.sharp_features_to_curves(output="CURVE", bevel=LINE_BEVEL)
-        seconds = time.perf_counter() - t0
-        if result != {"FINISHED"}:
-            print("error: the feature lines did not finish", file=sys.stderr)
-            return 1
-        lines = bpy.data.objects[part.name + "_feature_lines"]
-        info = dict(lines.data["sharp_feature_lines"])
-        lines_png = os.path.join(out, "demo_lines.png")
-        with neutral_points():
-            render_seconds = render(scene, lines_png)
-        bpy.ops.wm.save_mainfile()
-        print(f"lines: {info['lines']} lines ({info['closed']} closed), total length "
-              f"{info['length']:.2f}, {info['corners']} corners; operator {seconds:.2f} s; "
-              f"render {render_seconds:.1f} s")
-        print(f"wrote {blend}")
-        print(f"wrote {png}")
-        print(f"wrote {lines_png}")
-        return 0
-    finally:
-        shutil.rmtree(RESOURCES, ignore_errors=True)
+    t0 = time.perf_counter()
+    result = bpy.ops.object.sharp_features_to_curves(output="CURVE", bevel=LINE_BEVEL)
+    seconds = time.perf_counter() - t0
+    if result != {"FINISHED"}:
+        print("error: the feature lines did not finish", file=sys.stderr)
+        return 1
+    lines = bpy.data.objects[part.name + "_feature_lines"]
+    info = dict(lines.data["sharp_feature_lines"])
+    lines_png = os.path.join(out, "demo_lines.png")
+    with neutral_points():
+        render_seconds = render(scene, lines_png)
+    bpy.ops.wm.save_mainfile()
+    print(f"lines: {info['lines']} lines ({info['closed']} closed), total length "
+          f"{info['length']:.2f}, {info['corners']} corners; operator {seconds:.2f} s; "
+          f"render {render_seconds:.1f} s")
+    print(f"wrote {blend}")
+    print(f"wrote {png}")
+    print(f"wrote {lines_png}")
+    return 0
 
 
 if __name__ == "__main__":

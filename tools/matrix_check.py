@@ -7,35 +7,32 @@ no scipy of its own, so that the zip's bundled wheel is the only scipy there:
 
 Prints one JSON line: blender, python, numpy, scipy (as imported inside
 Blender), the scipy path, the detector's kernels (numba or numpy), the checks that failed, and seconds. Exit code 0
-when every check passed. Of the repo it imports only the test scenes
-(tests/blender_scenes.py) and core.shapes, neither of which needs scipy.
+when every check passed. Of the repo it imports only the Blender
+harness (tools/blender_harness.py), the test scenes (tests/blender_scenes.py)
+and core.evaluation.shapes, none of which needs scipy.
 """
 
-import atexit
 import importlib
 import json
 import os
-import shutil
 import sys
-import tempfile
 import time
 import traceback
 import zipfile
 
-RESOURCES = tempfile.mkdtemp(prefix="sharp-features-matrix-")
-# Registered before bpy is imported, so that it runs after bpy's own exit
-# handlers: the folder holds the installed extension and its wheels (0.5 GB).
-atexit.register(shutil.rmtree, RESOURCES, True)
-os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [REPO, os.path.join(REPO, "tests")]
+
+from tools.blender_harness import ADDON_MODULE as ADDON  # noqa: E402
+from tools.blender_harness import install, use_temporary_resources  # noqa: E402
+
+# The installed extension and its wheels (0.5 GB), removed at exit.
+RESOURCES = use_temporary_resources("sharp-features-matrix-")
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-from blender_scenes import ADDON_MODULE as ADDON  # noqa: E402
-from blender_scenes import attribute, cloud_object, subdivided_cube
+from blender_scenes import attribute, cloud_object, subdivided_cube  # noqa: E402
 from core.evaluation import shapes  # noqa: E402
 
 
@@ -49,9 +46,10 @@ def run(zip_path: str) -> dict:
             "resources": RESOURCES}
     failures: list[str] = []
     t0 = time.perf_counter()
-    bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
-                                             enable_on_install=True)
-    check(failures, ADDON in bpy.context.preferences.addons, "enabled")
+    names = zipfile.ZipFile(zip_path).namelist()
+    # The add-on must run without what only the tests and benchmarks use.
+    check(failures, not any(n.startswith("core/evaluation/") for n in names), "no core/evaluation/ in the zip")
+    install(zip_path)  # raises, and so fails the run, unless installed and enabled
     import scipy  # from the extension's bundled wheel, once enabled
     info.update(numpy=np.__version__, scipy=scipy.__version__,
                 scipy_path=os.path.dirname(scipy.__file__))
@@ -60,7 +58,7 @@ def run(zip_path: str) -> dict:
     # The compiled kernels, from the bundled numba where the zip has it.
     kernels = importlib.import_module(ADDON + ".core.detect.kernels")
     info["kernels"] = kernels.backend()
-    if any(n.startswith("wheels/numba-") for n in zipfile.ZipFile(zip_path).namelist()):
+    if any(n.startswith("wheels/numba-") for n in names):
         import numba
         check(failures, info["kernels"].startswith("numba")
               and numba.__file__.startswith(RESOURCES), "numba is the bundled wheel")
