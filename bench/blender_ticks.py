@@ -10,47 +10,28 @@ by the worker holding the GIL. Then it starts a second run and presses Esc.
     .venv/bin/python bench/blender_ticks.py [POINTS]     (default 1,000,000)
 """
 
-import atexit
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RESOURCES = tempfile.mkdtemp(prefix="sharp-features-ticks-")
-# Registered before bpy is imported, so that it runs after bpy's own exit
-# handlers, which may still write to it.
-atexit.register(shutil.rmtree, RESOURCES, True)
-os.environ["BLENDER_USER_RESOURCES"] = RESOURCES
+sys.path[:0] = [REPO, os.path.join(REPO, "tests")]
+
+from tools.blender_harness import install_from_source, use_temporary_resources  # noqa: E402
+
+# The installed extension, removed at exit (after Blender's own exit handlers).
+RESOURCES = use_temporary_resources("sharp-features-ticks-")
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
-
-sys.path.insert(0, os.path.join(REPO, "bench"))
-sys.path.insert(0, os.path.join(REPO, "tests"))
 from speed import cloud  # noqa: E402
 
 from blender_scenes import cloud_object, detector_props, event  # noqa: E402
 
-ADDON = "bl_ext.user_default.sharp_features"
-
-
-def install():
-    cli = os.path.join(bpy.utils.resource_path("LOCAL"), "scripts", "addons_core", "bl_pkg",
-                       "cli", "blender_ext.py")
-    subprocess.run([sys.executable, cli, "build", "--source-dir", REPO, "--output-dir", RESOURCES],
-                   check=True, capture_output=True)
-    (name,) = [f for f in os.listdir(RESOURCES) if f.endswith(".zip")]
-    bpy.ops.extensions.package_install_files(filepath=os.path.join(RESOURCES, name),
-                                             repo="user_default", enable_on_install=True)
-    return sys.modules[ADDON]
-
 
 def main() -> int:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
-    addon = install()
+    addon = sys.modules[install_from_source(RESOURCES)]
     detect = addon.operators.detect
     bpy.ops.wm.read_homefile(use_empty=True)
     points = cloud(n)
