@@ -2,7 +2,7 @@
 between modal timer ticks, the progress they show, and how fast Esc stops.
 
 Headless Blender fires no timers, so this drives the operator's modal state
-machine (operators.detect.ModalRun) the way Blender's event loop would: a
+machine (operators.modal.ModalRun) the way Blender's event loop would: a
 TIMER event every 0.1 s on the main thread while the worker runs. A gap
 much longer than 0.1 s is time the main thread (the UI) was blocked, e.g.
 by the worker holding the GIL. Then it starts a second run and presses Esc.
@@ -40,7 +40,7 @@ def main() -> int:
     t0 = time.perf_counter()
     prepared, reason = detect.prepare(bpy.context, detector_props())
     prepare_s = time.perf_counter() - t0
-    run = detect.ModalRun(prepared, lambda kinds, text: reports.append(text))
+    run = detect.detection_run(prepared, lambda kinds, text: reports.append(text))
     run.start(bpy.context)
     ticks, fractions, handle_s = [time.perf_counter()], [], []
     status = {"PASS_THROUGH"}
@@ -61,7 +61,7 @@ def main() -> int:
           f"(last tick, which writes the results: {handle_s[-1]:.2f} s)")
     print(f"progress: {len(set(np.round(fractions, 3)))} distinct values; largest step "
           f"{100 * steps.max():.1f} %")
-    run2 = detect.ModalRun(detect.prepare(bpy.context, detector_props())[0], lambda kinds, text: None)
+    run2 = detect.detection_run(detect.prepare(bpy.context, detector_props())[0], lambda kinds, text: None)
     run2.start(bpy.context)
     time.sleep(1.0)
     t = time.perf_counter()

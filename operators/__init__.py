@@ -1,18 +1,24 @@
-"""The Blender operators over core/: detect, feature lines, clear, display toggle."""
+"""The Blender operators over core/: detect, feature lines, clear, display toggle.
+
+The operator classes are in detect, lines and results; the modal machinery
+they share in modal (its worker thread in job); the properties in
+detection_settings and line_settings, remembered per scene in
+scene_settings; what reads and writes Blender data in blender_data/.
+"""
 
 import bpy
 
-from . import detect, line_settings, lines, results, settings
+from . import detect, lines, modal, results, scene_settings
+from .job import JobRegistry
 
-_classes = (*settings.classes, *line_settings.classes, *detect.classes, *lines.classes,
-            *results.classes)
+_classes = (*scene_settings.classes, *detect.classes, *lines.classes, *results.classes)
 
 
 @bpy.app.handlers.persistent
 def _cancel_runs(*_args):
     """A file load or the add-on's unregister ends every worker first, so
     none writes to data that is gone."""
-    registry = detect.Session.jobs
+    registry = modal.Session.jobs
     if registry is not None:
         registry.cancel_all()
 
@@ -20,18 +26,16 @@ def _cancel_runs(*_args):
 def register():
     for cls in _classes:
         bpy.utils.register_class(cls)
-    settings.register()
-    line_settings.register()
-    detect.Session.jobs = detect.JobRegistry()
+    scene_settings.register()
+    modal.Session.jobs = JobRegistry()
     bpy.app.handlers.load_pre.append(_cancel_runs)
 
 
 def unregister():
     _cancel_runs()
-    detect.Session.jobs = None
+    modal.Session.jobs = None
     if _cancel_runs in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_cancel_runs)
-    line_settings.unregister()
-    settings.unregister()
+    scene_settings.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)

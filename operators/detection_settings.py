@@ -1,13 +1,14 @@
 """The detector's parameters as Blender properties, and back.
 
-One mixin holds the properties, so the operator and the per-scene settings
-(the sidebar panel's values) share names, ranges and defaults. The defaults
-are read from ``core.parameters.Parameters``, which cites the paper for each.
+One mixin holds the properties, so the Detect operator and the per-scene
+settings (``scene.sharp_features``, the panel's values) share names, ranges
+and defaults; its annotations are the list of names everything else reads.
+The defaults are read from ``core.detect.parameters.Parameters``, which
+cites the paper for each.
 """
 
 from __future__ import annotations
 
-import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from ..core.detect.parameters import Parameters
@@ -62,45 +63,37 @@ class DetectionProperties:
                                                 "matches Blender's 30° sharp-edge default")
 
 
-PARAMETER_NAMES = ("method", "k", "sigma", "sigma_max", "k_min", "max_iterations",
-                   "candidate_share", "max_clusters", "flatness_deg", "max_dihedral_deg")
-
-
-def parameters_from(props) -> Parameters:
-    """Parameters from an operator's or the scene settings' properties."""
-    return Parameters(method=props.method.lower(), k=int(props.k), sigma=float(props.sigma),
-                      sigma_max=float(props.sigma_max), k_min=int(props.k_min),
-                      max_iterations=int(props.max_iterations),
-                      candidate_share=float(props.candidate_share),
-                      max_clusters=int(props.max_clusters),
-                      flatness_deg=float(props.flatness_deg),
-                      max_dihedral_deg=float(props.max_dihedral_deg))
-
-
-def copy_parameters(source, target, only_unset: bool = False) -> None:
-    """Copy the parameter properties; with only_unset, keep those set on target."""
-    for name in PARAMETER_NAMES:
-        if only_unset and getattr(target, "properties", target).is_property_set(name):
-            continue
-        setattr(target, name, getattr(source, name))
-
-
-class SHARPFEATURES_PG_settings(DetectionProperties, bpy.types.PropertyGroup):
-    """The panel's values, remembered per scene (``scene.sharp_features``)."""
+class DetectionOptions:
+    """Mixin: what Detect does besides storing the results."""
 
     mark_edges: EnumProperty(name="Mark Edges", items=MARK_EDGE_ITEMS, default="NONE",
                              description="Also mark the mesh edges that follow a feature")
     select: BoolProperty(name="Select Features", default=False,
                          description="Select the detected vertices")
-    show_advanced: BoolProperty(name="Adaptive Bounds", default=False)
 
 
-classes = (SHARPFEATURES_PG_settings,)
+#: The core parameters users set, in the panel's order: a field of
+#: Parameters each, so a new one takes one edit (a property of the mixin).
+PARAMETER_NAMES = tuple(DetectionProperties.__annotations__)
+#: Detect's other properties.
+OPTION_NAMES = tuple(DetectionOptions.__annotations__)
 
 
-def register():
-    bpy.types.Scene.sharp_features = bpy.props.PointerProperty(type=SHARPFEATURES_PG_settings)
+def _core_value(name: str, value):
+    default = getattr(_D, name)
+    if isinstance(default, str):
+        return value.lower()  # Blender's enum items are upper-case
+    return type(default)(value)
 
 
-def unregister():
-    del bpy.types.Scene.sharp_features
+def parameters_from(props) -> Parameters:
+    """Parameters from an operator's or the scene settings' properties (the
+    core's defaults for the fields that are no property)."""
+    return Parameters(**{name: _core_value(name, getattr(props, name))
+                         for name in PARAMETER_NAMES})
+
+
+def property_values(params: Parameters) -> dict:
+    """{property name: value} that :func:`parameters_from` reads back as params."""
+    values = {name: getattr(params, name) for name in PARAMETER_NAMES}
+    return {name: v.upper() if isinstance(v, str) else v for name, v in values.items()}

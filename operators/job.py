@@ -1,11 +1,12 @@
 """A detection run in a worker thread, for the modal operator.
 
 No bpy here: the worker gets a copy of the positions (made on the main
-thread) and hands back a ``DetectionResult``. The main thread polls
-``fraction``, ``done`` and ``result``/``error`` from its modal timer and does
-every write to Blender data itself. ``cancel()`` makes the detector raise
-``Cancelled`` at its next poll (every 0.05 s of work), so the thread ends
-well within half a second.
+thread) and hands back what its function returns. The main thread polls
+``fraction``, ``done`` and ``result``/``failure`` from its modal timer and
+does every write to Blender data, and every report, itself. ``cancel()``
+makes the function raise ``Cancelled`` at its next poll of ``cancel``, so
+the thread ends soon after; the detector polls often enough for well within
+half a second.
 """
 
 from __future__ import annotations
@@ -14,13 +15,16 @@ import threading
 import time
 from typing import Optional
 
+from .failures import Failure
+
 
 class DetectionJob:
-    """Runs ``detect(points, params)`` once, in a daemon thread.
+    """Runs ``detect(points, params, progress=, cancel=)`` once, in a daemon thread.
 
     points: (N, 3) float64 world positions (owned by the job). After
-    ``done``: exactly one of ``result`` (a DetectionResult), ``error`` (a
-    one-line message for the user) or ``cancelled`` is set.
+    ``done``: exactly one of ``result`` (what ``detect`` returned),
+    ``failure`` (a :class:`Failure`: the one-line message for the user and,
+    for a bug, the traceback for the console) or ``cancelled`` is set.
     """
 
     def __init__(self, points, params, detect, cancelled_type,
@@ -35,7 +39,7 @@ class DetectionJob:
         self.fraction = 0.0
         self.started = time.monotonic()
         self.result = None
-        self.error: Optional[str] = None
+        self.failure: Optional[Failure] = None
         self.cancelled = False
         self._thread = threading.Thread(target=self._run, name="sharp-features-detect", daemon=True)
 
@@ -53,10 +57,8 @@ class DetectionJob:
             self.fraction = 1.0
         except self._cancelled_type:
             self.cancelled = True
-        except (ValueError, MemoryError) as exc:
-            self.error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        except Exception as exc:  # a bug: still a one-line message, never a dead UI
-            self.error = f"detection failed: {type(exc).__name__}: {exc}".splitlines()[0]
+        except Exception as exc:  # handed to the main thread, never a dead UI
+            self.failure = Failure(exc)
         finally:
             self._finished.set()
 

@@ -1,14 +1,16 @@
 """The feature-line parameters as Blender properties, and back.
 
 One mixin holds them, so the Feature Lines operator and the per-scene
-settings (``scene.sharp_features_lines``, the panel's values) share names,
-ranges and defaults; the defaults come from ``core.lines.parameters.LineParameters``.
+settings (``scene.sharp_features.lines``, the panel's values) share names,
+ranges and defaults; its annotations are the list of names everything else
+reads, and the defaults come from ``core.lines.parameters.LineParameters``.
 Lengths are in units of the cloud's sample spacing, so they fit any scale.
 """
 
 from __future__ import annotations
 
-import bpy
+from dataclasses import fields
+
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from ..core.lines.parameters import LineParameters
@@ -51,37 +53,19 @@ class LineProperties:
                            description="Run the detector first even if the object has results")
 
 
-LINE_PARAMETER_NAMES = ("gap", "spur_length", "min_length", "split_angle_deg",
-                        "smooth_iterations", "smooth_tolerance")
-LINE_OPTION_NAMES = ("output", "bevel", "redetect")
+#: Every property of the mixin, in the panel's order.
+LINE_PROPERTY_NAMES = tuple(LineProperties.__annotations__)
+#: Those that are LineParameters fields (a new one takes one edit: a property
+#: of the mixin) ...
+LINE_PARAMETER_NAMES = tuple(name for name in LINE_PROPERTY_NAMES
+                             if name in {f.name for f in fields(LineParameters)})
+#: ... and the others: what becomes of the lines, and whether to detect first.
+LINE_OPTION_NAMES = tuple(name for name in LINE_PROPERTY_NAMES
+                          if name not in LINE_PARAMETER_NAMES)
 
 
 def line_parameters_from(props) -> LineParameters:
-    """LineParameters from an operator's or the scene settings' properties."""
-    return LineParameters(**{name: getattr(props, name) for name in LINE_PARAMETER_NAMES})
-
-
-def copy_line_settings(source, target, only_unset: bool = False) -> None:
-    """Copy the line properties; with only_unset, keep those set on target."""
-    for name in LINE_PARAMETER_NAMES + LINE_OPTION_NAMES:
-        if only_unset and getattr(target, "properties", target).is_property_set(name):
-            continue
-        setattr(target, name, getattr(source, name))
-
-
-class SHARPFEATURES_PG_line_settings(LineProperties, bpy.types.PropertyGroup):
-    """The panel's line values, remembered per scene (``scene.sharp_features_lines``)."""
-
-    show_lines: BoolProperty(name="Line Options", default=False)
-
-
-classes = (SHARPFEATURES_PG_line_settings,)
-
-
-def register():
-    bpy.types.Scene.sharp_features_lines = bpy.props.PointerProperty(
-        type=SHARPFEATURES_PG_line_settings)
-
-
-def unregister():
-    del bpy.types.Scene.sharp_features_lines
+    """LineParameters from an operator's or the scene settings' properties
+    (the core's defaults for the fields that are no property)."""
+    return LineParameters(**{name: type(getattr(_D, name))(getattr(props, name))
+                             for name in LINE_PARAMETER_NAMES})

@@ -7,6 +7,10 @@ results too. The lines become ``<object>_feature_lines``: a Curve object
 with one poly spline per line, or a mesh of loose edges (Output: Mesh
 Edges) that Line Art draws with "Loose Edges". A rerun replaces it.
 
+poll() makes the cheap checks (the active object's type, no run in
+progress) and gives the reason; execute() makes them again with the rest,
+for calls that poll() does not guard.
+
 Interactive (INVOKE with a window) the work runs in a worker thread with
 progress in the status bar and Esc to cancel, as for Detect; headless (EXEC,
 or INVOKE under ``--background``) it runs synchronously. Everything is
@@ -19,10 +23,14 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from . import detect, line_objects, object_data
+from . import detect
+from .blender_data import line_objects, object_data
+from .failures import Failure, poll_allows
 from .job import DetectionJob
-from .line_settings import LineProperties, copy_line_settings, line_parameters_from
+from .line_settings import LINE_PROPERTY_NAMES, LineProperties, line_parameters_from
+from .modal import ModalOperator, ModalRun, running_refusal
 from .runtime import CoreUnavailable, load_detector, load_lines
+from .scene_settings import copy_unset
 
 
 class LinesInput:
@@ -54,6 +62,13 @@ def _stored_results(obj):
     return is_feature, kinds, float(summary.get("spacing", 0.0)) or None
 
 
+def lines_object_refusal(obj):
+    """The one-line reason when obj is a feature-lines object itself, or None."""
+    if obj is not None and obj.data is not None and line_objects.SUMMARY in obj.data:
+        return f"'{obj.name}' holds feature lines already: select the cloud it came from"
+    return None
+
+
 def prepare_lines(context, props):
     """((Prepared, LinesInput), None) or (None, one-line reason) for the active object."""
     try:
@@ -61,9 +76,10 @@ def prepare_lines(context, props):
         line_params = line_parameters_from(props).validated()
     except (CoreUnavailable, ValueError) as exc:
         return None, str(exc)
+    reason = lines_object_refusal(context.active_object)
+    if reason:
+        return None, reason
     obj = context.active_object
-    if obj is not None and obj.data is not None and line_objects.SUMMARY in obj.data:
-        return None, f"'{obj.name}' holds feature lines already: select the cloud it came from"
     # Detection's own checks (scipy, a run in progress, the object, its points),
     # with the panel's detection parameters.
     prepared, reason = detect.prepare(context, context.scene.sharp_features)
@@ -126,9 +142,9 @@ def finish_lines(context, prepared, lines_input, job_result, report) -> set:
     try:
         obj = line_objects.write_lines_object(context, source, lines, lines_input.output,
                                               lines_input.bevel * lines.spacing, summary)
-    except Exception as exc:  # never half an object, never a traceback
+    except Exception as exc:  # never half an object
         line_objects.remove_lines_object(line_objects.lines_name(source.name))
-        report({"ERROR"}, f"Sharp Features could not make the lines: {exc}")
+        Failure(exc).report(report, "Sharp Features could not make the lines")
         return {"CANCELLED"}
     report({"INFO"}, f"Feature lines of '{source.name}': {summary['lines']} lines "
                      f"({summary['closed']} closed), total length {summary['length']:.4g}, "
@@ -136,25 +152,30 @@ def finish_lines(context, prepared, lines_input, job_result, report) -> set:
     return {"FINISHED"}
 
 
-def modal_run(prepared, lines_input, report) -> "detect.ModalRun":
+def modal_run(prepared, lines_input, report) -> ModalRun:
     """The interactive path: a ModalRun (not started) whose worker runs
     :func:`run_lines` and whose end calls :func:`finish_lines`."""
     _, cancelled, _ = load_detector()
     job = DetectionJob(prepared.points, (prepared.params, lines_input), run_lines, cancelled,
                        label="Feature lines")
-    return detect.ModalRun(
-        prepared, report, job=job,
-        done=lambda context, job_result: finish_lines(context, prepared, lines_input,
-                                                      job_result, report))
+    return ModalRun(prepared, report, job,
+                    lambda context, job_result: finish_lines(context, prepared, lines_input,
+                                                             job_result, report))
 
 
-class OBJECT_OT_sharp_features_to_curves(detect.ModalOperator, LineProperties, bpy.types.Operator):
+class OBJECT_OT_sharp_features_to_curves(ModalOperator, LineProperties, bpy.types.Operator):
     """Chain the active object's sharp feature points into lines: a Curve
     object (or a mesh of loose edges for Line Art), detecting first if needed"""
 
     bl_idname = "object.sharp_features_to_curves"
     bl_label = "Feature Lines"
     bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return poll_allows(cls, running_refusal() or object_data.type_refusal(obj)
+                           or lines_object_refusal(obj))
 
     def execute(self, context):
         ready, reason = prepare_lines(context, self)
@@ -164,15 +185,15 @@ class OBJECT_OT_sharp_features_to_curves(detect.ModalOperator, LineProperties, b
         prepared, lines_input = ready
         try:
             job_result = run_lines(prepared.points, (prepared.params, lines_input))
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Sharp Features: {exc}")
+        except Exception as exc:  # one line for the user, a bug's traceback to the console
+            Failure(exc).report(self.report, "Sharp Features")
             return {"CANCELLED"}
         return finish_lines(context, prepared, lines_input, job_result, self.report)
 
     def invoke(self, context, event):
-        settings = getattr(context.scene, "sharp_features_lines", None)
+        settings = getattr(getattr(context.scene, "sharp_features", None), "lines", None)
         if settings is not None:
-            copy_line_settings(settings, self, only_unset=True)
+            copy_unset(settings, self, LINE_PROPERTY_NAMES)
         if bpy.app.background or context.window is None:
             return self.execute(context)
         ready, reason = prepare_lines(context, self)

@@ -4,18 +4,14 @@ from __future__ import annotations
 
 import bpy
 
-from . import display, object_data
+from .blender_data import display, object_data
+from .failures import Failure, poll_allows
 
 
-def _active(context, report):
-    obj = context.active_object
+def _type_refusal(obj):
     if obj is None or obj.type not in object_data.supported_types():
-        report({"ERROR"}, "Select a mesh or point cloud with Sharp Features results first")
-        return None
-    if not object_data.is_editable(obj) or not object_data.is_editable(obj.data):
-        report({"ERROR"}, f"'{obj.name}' has linked data that can't be edited")
-        return None
-    return obj
+        return "Select a mesh or point cloud with Sharp Features results first"
+    return None
 
 
 class _OnActiveResults:
@@ -23,14 +19,23 @@ class _OnActiveResults:
 
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context):
+        return poll_allows(cls, _type_refusal(context.active_object))
+
     def execute(self, context):
-        obj = _active(context, self.report)
-        if obj is None:
+        obj = context.active_object
+        reason = _type_refusal(obj)
+        if reason is None and (not object_data.is_editable(obj)
+                               or not object_data.is_editable(obj.data)):
+            reason = f"'{obj.name}' has linked data that can't be edited"
+        if reason:
+            self.report({"ERROR"}, reason)
             return {"CANCELLED"}
         try:
             return self.act(context, obj)
-        except Exception as exc:  # a Blender API change, say: a message, not a traceback
-            self.report({"ERROR"}, f"{self.bl_label} failed: {type(exc).__name__}: {exc}")
+        except Exception as exc:  # a Blender API change, say: one line, the traceback to the console
+            Failure(exc).report(self.report, f"{self.bl_label} failed")
             return {"CANCELLED"}
 
 

@@ -1,15 +1,15 @@
 """The Feature Lines operator (bpy.ops.object.sharp_features_to_curves),
 headless and through its modal path, on the installed extension."""
 
+import dataclasses
+import re
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from blender_scenes import Reports, attribute, busy_points, cloud_object, drive, event, snapshot
+from blender_scenes import Reports, attribute, busy_points, cloud_object, drive, event, line_props, snapshot
 from core.evaluation import shapes
-from core.lines.parameters import LineParameters
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -106,37 +106,68 @@ def test_no_features_is_refused_with_a_message_and_no_object(blank):
     assert len(bpy.data.curves) == 0 and snapshot(obj) == before
 
 
-def test_bad_targets_are_refused_with_one_line(blank):
-    bpy = blank
-    with pytest.raises(RuntimeError, match="No active object"):
+def _refused_by_poll(bpy, addon, match):
+    """poll() refused with the reason as its message, and prepare_lines(),
+    which execute() calls, gives the same one-line reason."""
+    assert not bpy.ops.object.sharp_features_to_curves.poll()
+    with pytest.raises(RuntimeError, match=r"sharp_features_to_curves\.poll\(\) .*" + match):
         bpy.ops.object.sharp_features_to_curves()
+    ready, reason = addon.operators.lines.prepare_lines(bpy.context, line_props())
+    assert ready is None and re.search(match, reason) and "\n" not in reason
+
+
+def test_bad_targets_are_refused_with_one_line(blank, addon):
+    bpy = blank
+    _refused_by_poll(bpy, addon, "No active object")
     cloud_object(bpy, "Cube", shapes.cube(16)[0])
     assert bpy.ops.object.sharp_features_to_curves(output="MESH") == {"FINISHED"}
     bpy.context.view_layer.objects.active = bpy.data.objects["Cube_feature_lines"]
-    with pytest.raises(RuntimeError, match="holds feature lines already"):
-        bpy.ops.object.sharp_features_to_curves()
+    _refused_by_poll(bpy, addon, "holds feature lines already")
     curve = bpy.data.curves.new("C", "CURVE")
     cloud = bpy.data.objects.new("A Curve", curve)
     bpy.context.scene.collection.objects.link(cloud)
     bpy.context.view_layer.objects.active = cloud
-    with pytest.raises(RuntimeError, match="is a curve"):
-        bpy.ops.object.sharp_features_to_curves()
+    _refused_by_poll(bpy, addon, "is a curve")
 
 
-def _line_props(**overrides):
-    d = LineParameters()
-    values = dict(output="CURVE", gap=d.gap, spur_length=d.spur_length, min_length=d.min_length,
-                  split_angle_deg=d.split_angle_deg, smooth_iterations=d.smooth_iterations,
-                  smooth_tolerance=d.smooth_tolerance, bevel=0.0, redetect=False)
-    values.update(overrides)
-    return SimpleNamespace(**values)
+def test_a_run_in_progress_is_refused(blank, addon):
+    bpy = blank
+    cloud_object(bpy, "Cube", shapes.cube(16)[0])
+    blocker = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
+    jobs = addon.operators.modal.jobs()
+    jobs.add("Other", blocker)
+    try:
+        _refused_by_poll(bpy, addon, "already running on 'Other'")
+    finally:
+        jobs.remove("Other")
+    assert "Cube_feature_lines" not in bpy.data.objects
+
+
+def test_line_parameter_names_have_one_source(blank, addon):
+    """The mixin's properties are the names the operator, the scene settings,
+    line_parameters_from and the panel use; the parameters are core fields."""
+    bpy = blank
+    settings = addon.operators.line_settings
+    names = settings.LINE_PROPERTY_NAMES
+    assert names == tuple(settings.LineProperties.__annotations__)
+    assert sorted(settings.LINE_PARAMETER_NAMES + settings.LINE_OPTION_NAMES) == sorted(names)
+    assert settings.LINE_OPTION_NAMES == ("output", "bevel", "redetect")
+    core = settings.LineParameters
+    assert set(settings.LINE_PARAMETER_NAMES) <= {f.name for f in dataclasses.fields(core)}
+    operator = bpy.ops.object.sharp_features_to_curves.get_rna_type().properties
+    scene = bpy.context.scene.sharp_features.lines.bl_rna.properties
+    for name in names:
+        assert name in operator and name in scene, name
+    changed = {name: getattr(core(), name) + 1 for name in settings.LINE_PARAMETER_NAMES}
+    params = dataclasses.replace(core(), **changed)
+    assert settings.line_parameters_from(line_props(**changed)) == params
 
 
 def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
     bpy = blank
     cloud_object(bpy, "Cube", shapes.cube(40)[0])
     lines = addon.operators.lines
-    ready, reason = lines.prepare_lines(bpy.context, _line_props())
+    ready, reason = lines.prepare_lines(bpy.context, line_props())
     assert reason is None
     reports = Reports()
     run = lines.modal_run(*ready, reports)
@@ -148,7 +179,7 @@ def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
     assert fractions == sorted(fractions) and fractions[-1] == 1.0 and len(set(fractions)) > 2
     assert len(bpy.data.objects["Cube_feature_lines"].data.splines) == 12
     assert "Feature lines of 'Cube': 12 lines" in reports.text()
-    assert addon.operators.detect.jobs().running() is None
+    assert addon.operators.modal.jobs().running() is None
 
 
 def test_escape_cancels_the_lines_run_and_writes_nothing(blank, addon):
@@ -156,7 +187,7 @@ def test_escape_cancels_the_lines_run_and_writes_nothing(blank, addon):
     obj = cloud_object(bpy, "Big Cube", busy_points())
     before = snapshot(obj)
     lines = addon.operators.lines
-    ready, _ = lines.prepare_lines(bpy.context, _line_props())
+    ready, _ = lines.prepare_lines(bpy.context, line_props())
     run = lines.modal_run(*ready, Reports())
     run.start(bpy.context)
     time.sleep(0.5)
@@ -175,7 +206,7 @@ def test_panel_has_feature_lines_beside_detect(blank, addon):
     i = ops.index("object.detect_sharp_features")
     assert ops[i + 1] == "object.sharp_features_to_curves"
     assert ("prop", "output") in log and ("prop", "show_lines") in log
-    bpy.context.scene.sharp_features_lines.show_lines = True
+    bpy.context.scene.sharp_features.lines.show_lines = True
     log = _draw(bpy, addon).log
     for name in ("gap", "spur_length", "smooth_tolerance", "bevel", "redetect"):
         assert ("prop", name) in log

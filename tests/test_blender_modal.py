@@ -31,7 +31,7 @@ def _start(addon, bpy, **overrides):
     prepared, reason = detect.prepare(bpy.context, detector_props(**overrides))
     assert reason is None
     reports = Reports()
-    run = detect.ModalRun(prepared, reports)
+    run = detect.detection_run(prepared, reports)
     run.start(bpy.context)
     return run, reports
 
@@ -41,7 +41,7 @@ def test_modal_run_polls_progress_and_writes_on_finish(blank, addon):
     points, truth = shapes.cube(30)
     obj = cloud_object(bpy, "Cube Cloud", points)
     run, reports = _start(addon, bpy)
-    assert addon.operators.detect.jobs().running()[0] == "Cube Cloud"
+    assert addon.operators.modal.jobs().running()[0] == "Cube Cloud"
     assert "sharp_feature" not in obj.data.attributes  # nothing before the end
     assert "Esc to cancel" in run.job.status_text() and "%" in run.job.status_text()
     status, fractions = _drive(bpy, run)
@@ -49,7 +49,7 @@ def test_modal_run_polls_progress_and_writes_on_finish(blank, addon):
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
     assert len(set(fractions)) > 2, "progress moves during the run"
     assert (attribute(obj.data, "sharp_feature", bool) == truth).all()
-    assert addon.operators.detect.jobs().running() is None
+    assert addon.operators.modal.jobs().running() is None
     assert run.timer is None
     assert "Sharp Features on 'Cube Cloud'" in reports.text()
 
@@ -68,7 +68,7 @@ def test_escape_stops_the_worker_fast_and_leaves_the_object_unchanged(blank, add
     assert stopped_after < 0.5 and run.job.done and run.job.cancelled
     assert not run.job._thread.is_alive()
     assert snapshot(obj) == before
-    assert addon.operators.detect.jobs().running() is None
+    assert addon.operators.modal.jobs().running() is None
     assert "cancelled" in reports.text()
 
 
@@ -108,7 +108,34 @@ def test_file_load_ends_the_worker(blank, addon):
     run, _ = _start(addon, bpy)
     bpy.ops.wm.read_homefile(use_empty=True)
     assert run.job.wait(0.5) and run.job.cancelled
-    assert addon.operators.detect.jobs().running() is None
+    assert addon.operators.modal.jobs().running() is None
+
+
+def test_a_bug_in_the_worker_is_one_line_and_its_traceback_goes_to_the_console(
+        blank, addon, monkeypatch, capfd):
+    """The worker hands its formatted traceback to the main thread, which
+    prints it to stderr and reports one line; nothing is written."""
+    bpy = blank
+    obj = cloud_object(bpy, "Cube Cloud", shapes.cube(16)[0])
+    before = snapshot(obj)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug in the worker")
+
+    detector = sys.modules[addon.__name__ + ".core.detect.detector"]
+    monkeypatch.setattr(detector, "detect", broken)
+    capfd.readouterr()
+    run, reports = _start(addon, bpy)
+    status, _ = _drive(bpy, run)
+    assert status == {"CANCELLED"}
+    ((kinds, text),) = reports.items
+    assert kinds == {"ERROR"} and "\n" not in text and "Traceback" not in text
+    assert "RuntimeError: a bug in the worker" in text and "system console" in text
+    err = capfd.readouterr().err
+    assert "Traceback (most recent call last)" in err and "in broken" in err
+    assert "RuntimeError: a bug in the worker" in err
+    assert snapshot(obj) == before
+    assert addon.operators.modal.jobs().running() is None
 
 
 def test_undo_and_redo_restore_the_states(blank):
@@ -246,10 +273,13 @@ def test_disabling_the_addon_during_a_run_stops_the_worker(blank, addon):
     try:
         assert run.job.wait(0.5) and run.job.cancelled
         assert not hasattr(bpy.types.Scene, "sharp_features")
+        assert not hasattr(bpy.types, "SHARPFEATURES_PG_settings")
+        assert not hasattr(bpy.types, "SHARPFEATURES_PG_line_settings")
         assert "detect_sharp_features" not in dir(bpy.ops.object)
     finally:
         bpy.ops.preferences.addon_enable(module=ADDON_MODULE)
     assert hasattr(bpy.types.Scene, "sharp_features")
+    assert bpy.context.scene.sharp_features.lines.gap > 0  # the nested group, registered again
 
 
 # Not later than 0.75: the refinement (0.7 to 1) ends when no candidate is
@@ -305,7 +335,7 @@ def test_modal_batch_runs_the_selected_objects_in_turn_and_esc_keeps_the_done_on
     bpy.context.view_layer.objects.active = objs[0]
     ready, skipped, reason = detect.prepare_all(bpy.context, detector_props())
     assert reason is None and not skipped and [p.obj_name for p in ready] == ["A", "B", "C"]
-    batch = detect.BatchRun(ready, Reports())
+    batch = addon.operators.modal.BatchRun(ready, Reports(), detect.detection_run)
     batch.start(bpy.context)
     status, _ = _drive(bpy, batch)
     assert status == {"FINISHED"}
@@ -317,7 +347,8 @@ def test_modal_batch_runs_the_selected_objects_in_turn_and_esc_keeps_the_done_on
         bpy.ops.object.clear_sharp_features()
     bpy.context.view_layer.objects.active = objs[0]
     before = [snapshot(o) for o in objs[1:]]
-    batch = detect.BatchRun(detect.prepare_all(bpy.context, detector_props())[0], Reports())
+    batch = addon.operators.modal.BatchRun(detect.prepare_all(bpy.context, detector_props())[0],
+                                           Reports(), detect.detection_run)
     batch.start(bpy.context)
     while batch.current.prepared.obj_name == "A":
         assert batch.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}

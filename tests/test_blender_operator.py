@@ -1,9 +1,21 @@
 """The Detect Sharp Features operator, headless, on the installed extension."""
 
+import dataclasses
+import sys
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from blender_scenes import attribute, cloud_object, group_weights, link_object, snapshot, subdivided_cube
+from blender_scenes import (
+    attribute,
+    cloud_object,
+    detector_props,
+    group_weights,
+    link_object,
+    snapshot,
+    subdivided_cube,
+)
 from core import detect
 from core.detect.parameters import Parameters
 from core.evaluation import shapes
@@ -211,19 +223,33 @@ def test_ply_imported_with_blenders_importer_works(blank, tmp_path):
 # ---- bad states: a clear report and CANCELLED, and nothing written
 
 def _refused(bpy, match, **kwargs):
+    """The operator ran and reported the one-line reason as an error."""
     with pytest.raises(RuntimeError, match=match):
         bpy.ops.object.detect_sharp_features(**kwargs)
 
 
-def test_no_active_object_is_refused(blank):
-    _refused(blank, "No active object")
+def _refused_by_poll(bpy, match, **kwargs):
+    """poll() refused, with the reason as its message: the operator did not run."""
+    assert not bpy.ops.object.detect_sharp_features.poll()
+    with pytest.raises(RuntimeError, match=r"detect_sharp_features\.poll\(\) .*" + match):
+        bpy.ops.object.detect_sharp_features(**kwargs)
 
 
-def test_non_mesh_object_is_refused(blank):
+def test_no_active_object_is_refused(blank, addon):
+    bpy = blank
+    _refused_by_poll(bpy, "No active object")
+    # execute()'s own check, for calls that poll() does not guard.
+    prepared, reason = addon.operators.detect.prepare(bpy.context, detector_props())
+    assert prepared is None and reason.startswith("No active object")
+
+
+def test_non_mesh_object_is_refused(blank, addon):
     bpy = blank
     cam = bpy.data.cameras.new("Cam")
     link_object(bpy, "Cam", cam)
-    _refused(bpy, "is a camera")
+    _refused_by_poll(bpy, "is a camera")
+    prepared, reason = addon.operators.detect.prepare(bpy.context, detector_props())
+    assert prepared is None and "'Cam' is a camera" in reason and "\n" not in reason
 
 
 def test_empty_mesh_is_refused(blank):
@@ -279,15 +305,73 @@ def test_linked_data_is_refused(blank, tmp_path, cube_cloud):
 def test_second_run_while_one_runs_is_refused(blank, addon, cube_cloud):
     bpy = blank
     obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
-    detect_module = addon.operators.detect
-    blocker = detect_module.DetectionJob(None, None, lambda *a, **k: None, Exception)
-    detect_module.jobs().add("Other", blocker)
+    blocker = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
+    jobs = addon.operators.modal.jobs()
+    jobs.add("Other", blocker)
     try:
         before = snapshot(obj)
-        _refused(bpy, "already running on 'Other'")
+        _refused_by_poll(bpy, "already running on 'Other'")
         assert snapshot(obj) == before
+        # execute()'s own check, for calls that poll() does not guard.
+        prepared, reason = addon.operators.detect.prepare(bpy.context, detector_props())
+        assert prepared is None and "already running on 'Other'" in reason
     finally:
-        detect_module.jobs().remove("Other")
+        jobs.remove("Other")
+
+
+def _broken(exc):
+    def detect(*args, **kwargs):
+        raise exc
+    return detect
+
+
+@pytest.mark.parametrize("exc, traced", [(RuntimeError("a bug in the detector"), True),
+                                         (ValueError("the cloud is bad"), False)])
+def test_a_failed_run_is_one_line_and_a_bugs_traceback_goes_to_the_console(
+        blank, addon, cube_cloud, monkeypatch, capfd, exc, traced):
+    """A bug: one line for the user, the traceback on stderr, as Blender's own
+    add-ons do; a user error: its one line only. Either way nothing is written."""
+    bpy = blank
+    obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
+    before = snapshot(obj)
+    detector = sys.modules[addon.__name__ + ".core.detect.detector"]
+    monkeypatch.setattr(detector, "detect", _broken(exc))
+    capfd.readouterr()
+    with pytest.raises(RuntimeError) as info:
+        bpy.ops.object.detect_sharp_features()
+    message = str(info.value).strip()
+    assert "\n" not in message and "Traceback" not in message
+    assert "Sharp Features on 'Cube Cloud': " in message and str(exc) in message
+    assert snapshot(obj) == before
+    err = capfd.readouterr().err
+    if traced:
+        assert "RuntimeError: a bug in the detector" in message and "system console" in message
+        assert "Traceback (most recent call last)" in err and "in detect" in err
+        assert "RuntimeError: a bug in the detector" in err
+    else:
+        assert "Traceback" not in err
+
+
+def test_a_failed_write_is_one_line_writes_nothing_and_traces_on_the_console(
+        blank, addon, cube_cloud, monkeypatch, capfd):
+    bpy = blank
+    obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
+    before = snapshot(obj)
+    object_data = addon.operators.blender_data.object_data
+    real = object_data.write_results
+
+    def half_then_fail(*args, **kwargs):
+        real(*args, **kwargs)  # everything written, then a failure: none of it may stay
+        raise KeyError("a Blender API change")
+
+    monkeypatch.setattr(object_data, "write_results", half_then_fail)
+    capfd.readouterr()
+    with pytest.raises(RuntimeError, match="could not write the results: KeyError") as info:
+        bpy.ops.object.detect_sharp_features()
+    assert "\n" not in str(info.value).strip()
+    assert snapshot(obj) == before
+    err = capfd.readouterr().err
+    assert "Traceback (most recent call last)" in err and "half_then_fail" in err
 
 
 def test_modifiers_are_ignored_and_the_original_mesh_used(blank):
@@ -329,6 +413,32 @@ def test_operator_defaults_are_the_core_defaults(blank):
     assert {i.identifier for i in props["mark_edges"].enum_items} == {
         "NONE", "SHARP", "CREASE", "SEAM", "FREESTYLE"}
     assert props["select"].default is False
+
+
+def test_parameter_names_have_one_source(blank, addon):
+    """The mixin's properties are the names the operator, the scene settings,
+    parameters_from and the panel use; each a core field, every one passed on."""
+    bpy = blank
+    settings = addon.operators.detection_settings
+    names = settings.PARAMETER_NAMES
+    assert names == tuple(settings.DetectionProperties.__annotations__)
+    assert settings.OPTION_NAMES == ("mark_edges", "select")
+    core = settings.Parameters
+    assert set(names) <= {f.name for f in dataclasses.fields(core)}
+    operator = bpy.ops.object.detect_sharp_features.get_rna_type().properties
+    scene = bpy.context.scene.sharp_features.bl_rna.properties
+    for name in names + settings.OPTION_NAMES:
+        assert name in operator and name in scene, name
+    # Every parameter changed at once comes back through the properties.
+    changed = {}
+    for name in names:
+        value = getattr(core(), name)
+        changed[name] = "global" if isinstance(value, str) else (
+            value + 1 if isinstance(value, int) else value * 0.9)
+    params = dataclasses.replace(core(), **changed)
+    props = SimpleNamespace(**settings.property_values(params))
+    assert props.method == "GLOBAL"
+    assert settings.parameters_from(props) == params
 
 
 def test_parent_with_non_uniform_scale_is_honoured(blank):

@@ -84,17 +84,40 @@ def test_panel_shows_parameters_detect_and_the_last_summary(blank, addon):
     assert "original mesh is used" in " ".join(_draw(bpy, addon).texts())
 
 
+def test_panel_draws_every_parameter_from_the_one_list(blank, addon):
+    """The panel draws the mixins' names, in their order; the Adaptive bounds,
+    a subset, fold under a toggle and show for the Adaptive method only."""
+    bpy = blank
+    cloud_object(bpy, "Cloud", shapes.cube(10)[0])
+    settings = addon.operators.detection_settings
+    bounds = addon.ui.panel.ADAPTIVE_BOUNDS
+    assert set(bounds) < set(settings.PARAMETER_NAMES)
+    scene = bpy.context.scene.sharp_features
+    scene.show_advanced = scene.lines.show_lines = True
+
+    def drawn():
+        return [name for kind, name in _draw(bpy, addon).log if kind == "prop"]
+
+    props = drawn()
+    shown = [n for n in props if n in settings.PARAMETER_NAMES + settings.OPTION_NAMES]
+    assert shown == list(settings.PARAMETER_NAMES + settings.OPTION_NAMES)
+    lines = addon.operators.line_settings
+    assert [n for n in props if n in lines.LINE_PROPERTY_NAMES] == list(lines.LINE_PROPERTY_NAMES)
+    scene.method = "GLOBAL"
+    assert not set(bounds) & set(drawn())
+
+
 def test_panel_shows_progress_while_a_run_is_on(blank, addon):
     bpy = blank
     cloud_object(bpy, "Cloud", shapes.cube(10)[0])
-    detect = addon.operators.detect
-    job = detect.DetectionJob(None, None, lambda *a, **k: None, Exception)
+    job = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
     job.fraction = 0.42
-    detect.jobs().add("Cloud", job)
+    jobs = addon.operators.modal.jobs()
+    jobs.add("Cloud", job)
     try:
         log = _draw(bpy, addon).log
     finally:
-        detect.jobs().remove("Cloud")
+        jobs.remove("Cloud")
     assert any(k == "progress" and "42 %" in t for k, t in log)
     assert ("operator", "object.detect_sharp_features") not in log
     assert ("label", "Esc to cancel") in log

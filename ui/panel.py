@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import display, object_data
-from ..operators.detect import jobs
+from ..operators.blender_data import display, object_data
+from ..operators.detection_settings import OPTION_NAMES, PARAMETER_NAMES
+from ..operators.line_settings import LINE_PARAMETER_NAMES, LINE_PROPERTY_NAMES
+from ..operators.modal import jobs
 from ..operators.runtime import core_problem
-from ..operators.line_settings import LINE_OPTION_NAMES, LINE_PARAMETER_NAMES
-from ..operators.settings import PARAMETER_NAMES
+
+#: The parameters only the Adaptive method reads, folded under a toggle.
+ADAPTIVE_BOUNDS = ("sigma_max", "k_min", "max_iterations", "candidate_share")
 
 
 def _wrapped(layout, text: str, icon: str = "NONE", width: int = 42) -> None:
@@ -56,23 +59,18 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
         col = layout.column()
         col.use_property_split = True
         col.use_property_decorate = False
-        col.prop(settings, "method")
-        col.prop(settings, "k")
-        col.prop(settings, "sigma")
-        if settings.method == "ADAPTIVE":
-            col.prop(settings, "show_advanced", toggle=False)
-            if settings.show_advanced:
-                sub = col.column(align=True)
-                sub.prop(settings, "sigma_max")
-                sub.prop(settings, "k_min")
-                sub.prop(settings, "max_iterations")
-                sub.prop(settings, "candidate_share")
-        col.prop(settings, "max_clusters")
-        col.prop(settings, "flatness_deg")
-        col.prop(settings, "max_dihedral_deg")
+        for name in PARAMETER_NAMES:
+            if name not in ADAPTIVE_BOUNDS:
+                col.prop(settings, name)
+            elif name == ADAPTIVE_BOUNDS[0] and settings.method == "ADAPTIVE":
+                col.prop(settings, "show_advanced", toggle=False)
+                if settings.show_advanced:
+                    sub = col.column(align=True)
+                    for bound in ADAPTIVE_BOUNDS:
+                        sub.prop(settings, bound)
         col.separator()
-        col.prop(settings, "mark_edges")
-        col.prop(settings, "select")
+        for name in OPTION_NAMES:
+            col.prop(settings, name)
         if settings.mark_edges == "SHARP":
             _wrapped(layout, "Line Art draws them with 'Crease on Sharp'", icon="INFO")
         elif settings.mark_edges == "FREESTYLE":
@@ -87,14 +85,11 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
         else:
             row = layout.row(align=True)
             op = row.operator("object.detect_sharp_features", text="Detect", icon="SHARPCURVE")
-            for name in PARAMETER_NAMES + ("mark_edges", "select"):
-                setattr(op, name, getattr(settings, name))
-            lines = context.scene.sharp_features_lines
+            _pass_on(op, settings, PARAMETER_NAMES + OPTION_NAMES)
             op = row.operator("object.sharp_features_to_curves", text="Feature Lines",
                               icon="CURVE_DATA")
-            for name in LINE_PARAMETER_NAMES + LINE_OPTION_NAMES:
-                setattr(op, name, getattr(lines, name))
-        _draw_line_options(layout, context.scene.sharp_features_lines)
+            _pass_on(op, settings.lines, LINE_PROPERTY_NAMES)
+        _draw_line_options(layout, settings.lines)
 
         summary = object_data.summary_of(obj)
         if summary:
@@ -114,6 +109,12 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
             row.operator("object.clear_sharp_features", text="Clear", icon="X")
 
 
+def _pass_on(op, settings, names) -> None:
+    """The button's operator properties: the scene's values, set explicitly."""
+    for name in names:
+        setattr(op, name, getattr(settings, name))
+
+
 def _draw_line_options(layout, lines) -> None:
     """The Feature Lines operator's values (lengths in sample spacings), folded."""
     col = layout.column()
@@ -123,8 +124,7 @@ def _draw_line_options(layout, lines) -> None:
     col.prop(lines, "show_lines")
     if lines.show_lines:
         sub = col.column(align=True)
-        for name in ("gap", "spur_length", "min_length", "split_angle_deg",
-                     "smooth_iterations", "smooth_tolerance"):
+        for name in LINE_PARAMETER_NAMES:
             sub.prop(lines, name)
         if lines.output == "CURVE":
             col.prop(lines, "bevel")

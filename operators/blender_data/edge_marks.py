@@ -14,7 +14,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..core.detect.feature_edges import edges_along_features
+from ...core.detect.feature_edges import edges_along_features
 
 
 def _edge_vertices(mesh) -> np.ndarray:

@@ -43,14 +43,24 @@ def is_editable(id_data) -> bool:
     return bool(getattr(id_data, "is_editable", True))
 
 
-def refusal(obj, k: int):
-    """The one-line reason this object can't be processed, or None."""
+def type_refusal(obj):
+    """The one-line reason obj (None: no active object) is no mesh or point
+    cloud, or None. Cheap: for poll()."""
     if obj is None:
         return "No active object: select a mesh or point cloud first"
     if obj.type not in supported_types():
         kinds = " or ".join(sorted(t.lower().replace("pointcloud", "point cloud")
                                    for t in supported_types()))
         return f"'{obj.name}' is a {obj.type.lower()}; Sharp Features works on a {kinds}"
+    return None
+
+
+def refusal(obj, k: int):
+    """The one-line reason this object can't be processed, or None. In Edit
+    Mode it flushes the unsaved edits first."""
+    reason = type_refusal(obj)
+    if reason:
+        return reason
     if not is_editable(obj) or not is_editable(obj.data):
         return f"'{obj.name}' has linked data that can't be edited (make it local first)"
     if obj.mode == "EDIT":
