@@ -112,7 +112,7 @@ def prepare(context, props, obj=...):
     reason = object_data.non_finite_refusal(obj, points)
     if reason:
         return None, reason
-    options = {"select": bool(props.select), "mark_edges": props.mark_edges}
+    options = {name: getattr(props, name) for name in OPTION_NAMES}
     return Prepared(obj, points, params, options, object_data.fingerprint(obj, local)), None
 
 
@@ -167,7 +167,9 @@ def detection_run(prepared: Prepared, report) -> ModalRun:
                     lambda context, job_result: finish(context, prepared, *job_result, report))
 
 
-class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionProperties, DetectionOptions,
+# Blender orders the properties from the last base to the first: the
+# parameters, then the options, as the panel draws them.
+class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionOptions, DetectionProperties,
                                       bpy.types.Operator):
     """Find the sharp edges and corners of the active object from its vertex
     positions alone (no faces or normals needed)"""

@@ -21,7 +21,8 @@ class SHARPFEATURES_PG_line_settings(LineProperties, bpy.types.PropertyGroup):
     show_lines: BoolProperty(name="Line Options", default=False)
 
 
-class SHARPFEATURES_PG_settings(DetectionProperties, DetectionOptions, bpy.types.PropertyGroup):
+# Blender orders the properties from the last base to the first (see detect.py).
+class SHARPFEATURES_PG_settings(DetectionOptions, DetectionProperties, bpy.types.PropertyGroup):
     """Detect's values (``scene.sharp_features``) and the lines' (``.lines``)."""
 
     show_advanced: BoolProperty(name="Adaptive Bounds", default=False)

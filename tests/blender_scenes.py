@@ -4,6 +4,7 @@ tools/matrix_check.py use them too, so they need only numpy and core's
 scipy-free modules besides the bpy passed in."""
 
 import time
+from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
@@ -42,6 +43,20 @@ def addon_module(name: str):
     """A module of the installed, enabled add-on, e.g. "operators.detect"."""
     import importlib
     return importlib.import_module(f"{ADDON_MODULE}.{name}")
+
+
+@contextmanager
+def run_in_progress(name: str, fraction: float = 0.0):
+    """A stand-in run, registered as in progress on the object ``name``
+    until the block ends; yields its job."""
+    job = addon_module("operators.job").DetectionJob(None, None, lambda *a, **k: None, Exception)
+    job.fraction = fraction
+    jobs = addon_module("operators.modal").jobs()
+    jobs.add(name, job)
+    try:
+        yield job
+    finally:
+        jobs.remove(name)
 
 
 def detector_props(**overrides):

@@ -8,7 +8,17 @@ import time
 import numpy as np
 import pytest
 
-from blender_scenes import Reports, attribute, busy_points, cloud_object, drive, event, line_props, snapshot
+from blender_scenes import (
+    Reports,
+    attribute,
+    busy_points,
+    cloud_object,
+    drive,
+    event,
+    line_props,
+    run_in_progress,
+    snapshot,
+)
 from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -133,13 +143,8 @@ def test_bad_targets_are_refused_with_one_line(blank, addon):
 def test_a_run_in_progress_is_refused(blank, addon):
     bpy = blank
     cloud_object(bpy, "Cube", shapes.cube(16)[0])
-    blocker = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
-    jobs = addon.operators.modal.jobs()
-    jobs.add("Other", blocker)
-    try:
+    with run_in_progress("Other"):
         _refused_by_poll(bpy, addon, "already running on 'Other'")
-    finally:
-        jobs.remove("Other")
     assert "Cube_feature_lines" not in bpy.data.objects
 
 

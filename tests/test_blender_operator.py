@@ -13,6 +13,7 @@ from blender_scenes import (
     detector_props,
     group_weights,
     link_object,
+    run_in_progress,
     snapshot,
     subdivided_cube,
 )
@@ -305,18 +306,13 @@ def test_linked_data_is_refused(blank, tmp_path, cube_cloud):
 def test_second_run_while_one_runs_is_refused(blank, addon, cube_cloud):
     bpy = blank
     obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
-    blocker = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
-    jobs = addon.operators.modal.jobs()
-    jobs.add("Other", blocker)
-    try:
+    with run_in_progress("Other"):
         before = snapshot(obj)
         _refused_by_poll(bpy, "already running on 'Other'")
         assert snapshot(obj) == before
         # execute()'s own check, for calls that poll() does not guard.
         prepared, reason = addon.operators.detect.prepare(bpy.context, detector_props())
         assert prepared is None and "already running on 'Other'" in reason
-    finally:
-        jobs.remove("Other")
 
 
 def _broken(exc):
@@ -429,6 +425,8 @@ def test_parameter_names_have_one_source(blank, addon):
     scene = bpy.context.scene.sharp_features.bl_rna.properties
     for name in names + settings.OPTION_NAMES:
         assert name in operator and name in scene, name
+    # Adjust Last Operation lists them as the panel does: parameters, then options.
+    assert tuple(operator.keys())[1:] == names + settings.OPTION_NAMES
     # Every parameter changed at once comes back through the properties.
     changed = {}
     for name in names:

@@ -6,7 +6,7 @@ recording layout: it shows what a user would see, in order.
 
 import pytest
 
-from blender_scenes import cloud_object
+from blender_scenes import cloud_object, run_in_progress
 from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -110,14 +110,8 @@ def test_panel_draws_every_parameter_from_the_one_list(blank, addon):
 def test_panel_shows_progress_while_a_run_is_on(blank, addon):
     bpy = blank
     cloud_object(bpy, "Cloud", shapes.cube(10)[0])
-    job = addon.operators.job.DetectionJob(None, None, lambda *a, **k: None, Exception)
-    job.fraction = 0.42
-    jobs = addon.operators.modal.jobs()
-    jobs.add("Cloud", job)
-    try:
+    with run_in_progress("Cloud", fraction=0.42):
         log = _draw(bpy, addon).log
-    finally:
-        jobs.remove("Cloud")
     assert any(k == "progress" and "42 %" in t for k, t in log)
     assert ("operator", "object.detect_sharp_features") not in log
     assert ("label", "Esc to cancel") in log
