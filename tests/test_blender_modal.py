@@ -16,6 +16,7 @@ from blender_scenes import (
     busy_points,
     cloud_object,
     detector_props,
+    link_object,
     snapshot,
     subdivided_cube,
 )
@@ -227,6 +228,15 @@ def test_clear_removes_results_and_display(blank):
     assert snapshot(obj) == before
     assert "SharpFeatures Display" not in bpy.data.node_groups
     assert bpy.ops.object.clear_sharp_features() == {"CANCELLED"}  # nothing left to clear
+
+
+def test_clear_and_display_need_a_mesh_or_point_cloud(blank):
+    bpy = blank
+    link_object(bpy, "Cam", bpy.data.cameras.new("Cam"))
+    for op in (bpy.ops.object.clear_sharp_features, bpy.ops.object.sharp_features_display):
+        assert not op.poll()
+        with pytest.raises(RuntimeError, match=r"\.poll\(\) Select a mesh or point cloud"):
+            op()
 
 
 def test_results_survive_save_and_reload(blank, tmp_path):
