@@ -203,6 +203,8 @@ def main(argv=None) -> int:
                         help="the two-fold protocol over these values of one parameter")
     parser.add_argument("--sets", default=",".join(SET_ORDER),
                         help=f"the corpus sets to use ({','.join(SET_ORDER)})")
+    parser.add_argument("--quick", action="store_true",
+                        help="one noise seed and no thinned clouds (89 of the 190 clouds)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--verbose", action="store_true", help="one line per cloud on stderr")
     args = parser.parse_args(argv)
@@ -216,7 +218,8 @@ def main(argv=None) -> int:
     if unknown:
         print(f"error: unknown set(s) {', '.join(unknown)}", file=sys.stderr)
         return 2
-    entries = [e for e in entries if e.set in wanted]
+    entries = [e for e in entries if e.set in wanted
+               and not (args.quick and (e.seed != 0 or e.density != 1))]
     params = parameters_with(args.set)
     t0 = time.perf_counter()
     if args.choose:
