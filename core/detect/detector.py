@@ -27,7 +27,7 @@ from .classify import classify_points
 from .folds import fold_points
 from .gap_fill import fill_gaps
 from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame, strided_neighbours
-from .noise import choose_stride, exact_share, noise_floor, project_to_local_planes
+from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
@@ -127,32 +127,44 @@ def _may_repeat(p: np.ndarray) -> bool:
 
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
-    returns the points (projected onto their local planes where the noise is
-    heavy), their k neighbours (strided where the noise is high), ν(k)
-    at each k of the schedule ``nominal``, their plain k nearest neighbours,
-    and whether they were projected."""
+    returns the points (projected onto their local planes while the noise
+    floor is above the target), their k neighbours (strided where it still
+    is), ν(k) at each k of the schedule ``nominal``, their plain k nearest
+    neighbours, and whether they were projected."""
     n = len(frame)
-    projected = False
-    heavy = noise_floor(frame, neighbours, [params.k], params.min_triangle_sine,
-                        params.noise_quantile, tick=prog.tick)[params.k]
-    known = {1: heavy}  # ν(k) of the plain kNN on these points: stride 1
-    if heavy > np.radians(params.heavy_noise_deg):
-        # Noise this heavy hides every face from the triangles' normals; one
-        # projection onto the local planes restores enough of them.
+    k_small = min(k for k, _ in nominal)
+    target = np.radians(params.noise_target_deg)
+
+    def measured(frame, neighbours) -> float:
+        floors = noise_floor(frame, neighbours, sorted({params.k, k_small}),
+                             params.min_triangle_sine, params.noise_quantile, tick=prog.tick)
+        return capped(floors)[params.k]
+
+    def capped(floors: dict) -> dict:
+        # Noise tilts the triangles of a small neighbourhood at least as much
+        # as those of a large one (their edges are shorter), while curvature
+        # and nearby features tilt the large one's more: what ν gains above
+        # its value at the smallest k is structure, not noise.
+        return {k: min(v, floors[k_small]) for k, v in floors.items()}
+
+    nu = measured(frame, neighbours)
+    projected = 0
+    while nu > target and projected < DENOISE_ROUNDS:
+        # Noise above the target hides the faces from the triangles' normals:
+        # projecting onto the local planes removes it across the surface.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
         tree = prog.call(cKDTree, frame)
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
-        projected = True
-        known = None  # new points: measure again
+        nu = measured(frame, neighbours)
+        projected += 1
     plain = neighbours
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
-                              params.noise_quantile, np.radians(params.noise_target_deg),
-                              tick=prog.tick, known=known)
+                              params.noise_quantile, target, tick=prog.tick, known={1: nu})
     if stride > 1:
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
-    floor = noise_floor(frame, neighbours, [k for k, _ in nominal], params.min_triangle_sine,
-                        params.noise_quantile, tick=prog.tick)
-    return frame, neighbours, floor, plain, projected
+    floor = noise_floor(frame, neighbours, sorted({k for k, _ in nominal} | {k_small}),
+                        params.min_triangle_sine, params.noise_quantile, tick=prog.tick)
+    return frame, neighbours, capped(floor), plain, projected > 0
 
 
 def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarray) -> np.ndarray:

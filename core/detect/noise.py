@@ -20,13 +20,17 @@ unchanged. The clustering never uses a σ below
 ``noise_sigma_factor · ν(k)``, and the flatness threshold is never below
 ``noise_flatness_factor · ν(k)``.
 
-Two further steps act only on noisier clouds. Above ``noise_target_deg`` the
-k neighbours are spread over a wider disc (:func:`choose_stride`). Above
-``heavy_noise_deg`` (the noisy ABC benchmark set, but not the clean CAD
-parts or the SHREC scans: docs/results.md, heavy_noise_deg) every point is
-first projected once onto the least-squares plane of its nearest neighbours
+ν(k) is capped at its value at the smallest k of the schedule: noise tilts
+a small neighbourhood's triangles at least as much as a large one's, so
+what ν gains with k is curvature and nearby features, not noise (a clean
+but sparse cloud would otherwise pass for a noisy one).
+
+Two further steps act only where ν(k) is above ``noise_target_deg``. Every
+point is projected onto the least-squares plane of its nearest neighbours
 (:func:`project_to_local_planes`), which removes most of the noise across
-the surface before the Gauss map is built.
+the surface before the Gauss map is built, again while ν stays above the
+target, at most ``DENOISE_ROUNDS`` times. Where ν is still above it, the k
+neighbours are spread over a wider disc (:func:`choose_stride`).
 """
 
 from __future__ import annotations
@@ -38,6 +42,11 @@ from ..threads import for_each_block
 from . import kernels
 from .flatness import line_deviation
 from .gauss_map import pair_indices, triangle_lines
+
+#: The most projections onto the local planes: each removes most of the
+#: noise left across the surface, and three bring the corpus's heaviest noise
+#: (0.8 % of the diagonal, about one spacing) below the target.
+DENOISE_ROUNDS = 3
 from .neighbourhoods import strided_neighbours
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
@@ -178,7 +187,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     normal, which leaves the points' spread along the surface as it was.
 
     Used only when the noise floor shows noise so heavy that the triangles'
-    normals say nothing of the surface (see Parameters.heavy_noise_deg).
+    normals say nothing of the surface (see Parameters.noise_target_deg).
     Blocks of points, so memory stays bounded.
     """
     out = np.empty_like(points)

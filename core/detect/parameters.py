@@ -169,16 +169,14 @@ class Parameters:
     noise_sigma_factor: float = 2.5
     #: The flatness threshold is never below this multiple of ν(k).
     noise_flatness_factor: float = 2.5
-    #: Where ν(k) exceeds this (degrees), the k neighbours are taken as every
-    #: s-th of the k·s nearest, with the smallest stride s that brings ν(k)
-    #: down to it: a wider disc whose triangles noise tilts less.
+    #: Where ν(k) exceeds this (degrees), the points are projected onto the
+    #: least-squares planes of their ``denoise_k`` nearest neighbours, again
+    #: while it still does (core/detect/noise.py); where it still does then,
+    #: the k neighbours are taken as every s-th of the k·s nearest, with the
+    #: smallest stride s that brings ν(k) down to it: a wider disc whose
+    #: triangles noise tilts less. Clean clouds measure far less and are
+    #: untouched (docs/results.md, noise_target_deg).
     noise_target_deg: float = 10.0
-    #: Where ν(k) at the plain kNN exceeds this (degrees), the points are first
-    #: projected once onto the least-squares planes of their ``denoise_k``
-    #: nearest neighbours. Off below it, so moderate noise and clean clouds
-    #: are untouched: 20° lies between the scans' noise floor and that of
-    #: the noisy benchmark set (docs/results.md, heavy_noise_deg).
-    heavy_noise_deg: float = 20.0
     denoise_k: int = 16
     #: On every cloud that is not exact (see ``exact_line_deg``) the
     #: detections' gaps along a line are filled (core/detect/gap_fill.py): a
@@ -196,7 +194,7 @@ class Parameters:
     gap_support: int = 3
     gap_reach: float = 1.5
     gap_rounds: int = 3
-    #: On heavily noisy clouds (those projected, see ``heavy_noise_deg``)
+    #: On noisy clouds (those projected, see ``noise_target_deg``)
     #: the rims of sheets thinner than the neighbourhood are found as well
     #: (core/detect/folds.py): the Gauss map holds lines, so a plate's two
     #: sides are one cluster, and its rim, whose side wall the noise scatters,
