@@ -162,7 +162,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
                               params.noise_quantile, target, tick=prog.tick, known={1: nu})
     if stride > 1:
         neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
-    floor = noise_floor(frame, neighbours, sorted({k for k, _ in nominal} | {k_small}),
+    floor = noise_floor(frame, neighbours, [k for k, _ in nominal],
                         params.min_triangle_sine, params.noise_quantile, tick=prog.tick)
     return frame, neighbours, capped(floor), plain, projected > 0
 

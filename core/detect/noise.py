@@ -42,12 +42,12 @@ from ..threads import for_each_block
 from . import kernels
 from .flatness import line_deviation
 from .gauss_map import pair_indices, triangle_lines
-
-#: The most projections onto the local planes: each removes most of the
-#: noise left across the surface, and three bring the corpus's heaviest noise
-#: (0.8 % of the diagonal, about one spacing) below the target.
-DENOISE_ROUNDS = 3
 from .neighbourhoods import strided_neighbours
+
+#: The most projections onto the local planes. Each removes most of the noise
+#: left across the surface, but also some of the curvature, which it cannot
+#: tell from noise, so the rounds are bounded (docs/results.md, Generalization).
+DENOISE_ROUNDS = 3
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
 SAMPLE_POINTS = 4000
@@ -186,8 +186,9 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     neighbours (itself included): one step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
 
-    Used only when the noise floor shows noise so heavy that the triangles'
-    normals say nothing of the surface (see Parameters.noise_target_deg).
+    Used only where the noise floor is above the target, where the
+    triangles' normals say more of the noise than of the surface (see
+    Parameters.noise_target_deg).
     Blocks of points, so memory stays bounded.
     """
     out = np.empty_like(points)
