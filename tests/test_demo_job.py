@@ -5,14 +5,14 @@ import subprocess
 import sys
 
 from testdata import REPO
+from tools.blender_harness import child_environment
 
 
 def test_demo_builds_detects_makes_lines_saves_and_renders(tmp_path, blank):
     bpy = blank
-    env = {k: v for k, v in os.environ.items() if k != "BLENDER_USER_RESOURCES"}
     proc = subprocess.run([sys.executable, os.path.join(REPO, "tools", "demo.py"),
                            "--out", str(tmp_path)], capture_output=True, text=True,
-                          env=env, timeout=900)
+                          env=child_environment(), timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     summary = [line for line in proc.stdout.splitlines() if line.startswith("part: ")]
     assert summary, proc.stdout[-2000:]
