@@ -7,6 +7,7 @@ and exit with code 2; nothing is written then.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -43,13 +44,21 @@ def _add_parameter_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-dihedral-deg", type=float, default=d.max_dihedral_deg,
                    help="faces meeting at a wider angle are no crease, in degrees "
                         f"(180 flat; {d.max_dihedral_deg})")
+    # Every other field of Parameters, by its own name: what the Blender
+    # panel's Advanced sub-panel sets, so that any run there can be repeated here.
+    shown = {a.dest for a in p._actions}
+    advanced = p.add_argument_group("advanced parameters (see core/detect/parameters.py)")
+    for field in dataclasses.fields(Parameters):
+        if field.name not in shown:
+            default = getattr(d, field.name)
+            advanced.add_argument("--" + field.name.replace("_", "-"), type=type(default),
+                                  default=default, metavar=type(default).__name__.upper(),
+                                  help=f"({default})")
 
 
 def _parameters(args) -> Parameters:
-    return Parameters(method=args.method, k=args.k, sigma=args.sigma, sigma_max=args.sigma_max,
-                      k_min=args.k_min, max_iterations=args.max_iterations,
-                      candidate_share=args.candidate_share, max_clusters=args.max_clusters,
-                      flatness_deg=args.flatness_deg, max_dihedral_deg=args.max_dihedral_deg)
+    return Parameters(**{field.name: getattr(args, field.name)
+                         for field in dataclasses.fields(Parameters)})
 
 
 #: The line parameters on the command line: (flag, help); lengths in spacings.

@@ -21,6 +21,7 @@ import bpy
 from .blender_data import object_data
 from .blender_data.display import update_display
 from .detection_settings import (
+    BASIC_PARAMETERS,
     OPTION_NAMES,
     PARAMETER_NAMES,
     DetectionOptions,
@@ -181,6 +182,15 @@ class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionOptions, Detection
     @classmethod
     def poll(cls, context):
         return poll_allows(cls, running_refusal() or target_refusal(context))
+
+    def draw(self, context):
+        # The redo panel: the panel's basic parameters and the options; the
+        # Advanced values stay as the sidebar set them.
+        col = self.layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        for name in BASIC_PARAMETERS + OPTION_NAMES:
+            col.prop(self, name)
 
     def _start_batch(self, context):
         ready, skipped, reason = prepare_all(context, self)

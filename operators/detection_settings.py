@@ -63,6 +63,78 @@ class DetectionProperties:
                                                 "matches Blender's 30° sharp-edge default")
 
 
+#: The parameters of the panel's Advanced sub-panel: (name, label, Blender
+#: keywords, tooltip). Each is a field of Parameters, which says where its
+#: default comes from; what each one changes is in docs/method.md.
+_ADVANCED = (
+    ("sigma_growth", "σ Growth", dict(min=1.0, max=2.0),
+     "Adaptive: each refinement step multiplies σ by this (paper §4.3: 1.1)"),
+    ("k_step", "k Step", dict(min=0, max=8),
+     "Adaptive: each refinement step lowers k by this (paper §4.3: 1)"),
+    ("min_candidate_neighbours", "Min Candidate Neighbours", dict(min=0, max=16),
+     "Adaptive: a candidate with fewer candidate neighbours is an outlier (paper §4.3: 2)"),
+    ("min_cluster_share", "Min Face Share", dict(min=0.0, max=0.49, subtype="FACTOR"),
+     "A cluster of triangle normals is a face when it holds this share of the lines"),
+    ("min_cluster_relative", "Min Face Relative", dict(min=0.0, max=1.0, subtype="FACTOR"),
+     "... and this share of the largest face's lines"),
+    ("max_face_mix", "Max Face Mix", dict(min=0.0, max=0.5, subtype="FACTOR"),
+     "A face's plane must have the other faces on one side, up to this share (0.5: off)"),
+    ("max_edge_distance", "Max Edge Distance", dict(min=0.0, max=10.0),
+     "A feature point lies within this many sample spacings of the line where its faces meet"),
+    ("one_face_residual", "One-Face Residual", dict(min=0.0, max=1.0),
+     "Look for a second face beyond this many spacings of a lone face's plane (0: off)"),
+    ("one_face_noise_factor", "One-Face Noise Factor", dict(min=0.0, max=10.0),
+     "... plus this many times the lone face's RMS noise"),
+    ("corner_min_angle_factor", "Corner Angle Factor", dict(min=0.0, max=10.0),
+     "A corner's three faces differ pairwise by more than this many times σ"),
+    ("edge_min_angle_factor", "Edge Angle Factor", dict(min=0.0, max=10.0),
+     "An edge's two faces differ by more than this many times σ"),
+    ("noise_quantile", "Noise Quantile", dict(min=0.01, max=0.99, subtype="FACTOR"),
+     "The noise floor is this quantile, over the points, of their lines' spread"),
+    ("noise_factor", "Noise Factor", dict(min=0.0, max=10.0),
+     "σ and the flatness threshold are at least this many times the noise floor"),
+    ("noise_target_deg", "Noise Target (°)", dict(min=0.5, max=60.0),
+     "Clouds noisier than this are projected onto their local planes first"),
+    ("denoise_k", "Denoise k", dict(min=4, max=128),
+     "Neighbours of the local planes that noisy clouds are projected onto"),
+    ("gap_distance", "Gap Distance", dict(min=0.0, max=5.0),
+     "Noisy clouds: fill a line's gaps with points this close to it, in spacings (0: off)"),
+    ("gap_support", "Gap Support", dict(min=1, max=16),
+     "... of the line through at least this many detected neighbours"),
+    ("gap_reach", "Gap Reach", dict(min=0.0, max=10.0),
+     "... and within this many spacings of one of them"),
+    ("fold_k", "Fold k", dict(min=0, max=256),
+     "Noisy clouds: neighbours of the test for the rims of thin sheets (0: off)"),
+    ("fold_min_offset", "Fold Min Offset", dict(min=0.0, max=1.0),
+     "A rim's neighbours' centroid lies off it by this share of their radius"),
+    ("fold_min_density_ratio", "Fold Density Ratio", dict(min=0.0, max=10.0),
+     "... and they lie this many times as densely in its plane as on one sheet"),
+    ("fold_max_kurtosis", "Fold Max Kurtosis", dict(min=0.0, max=10.0),
+     "... with at most this kurtosis of their distances from that plane"),
+    ("exact_line_deg", "Exact Line (°)", dict(min=0.0, max=1.0, precision=4),
+     "Two lines this close are the same plane: a cloud with many such is exact"),
+    ("exact_line_share", "Exact Line Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
+     "A point is exact when this share of its lines are repeated"),
+    ("exact_cloud_share", "Exact Cloud Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
+     "A cloud is exact when this share of its points are"),
+    ("min_triangle_sine", "Min Triangle Sine", dict(min=0.0, max=0.99),
+     "Drop triangles whose angle at the point has a sine below this (near-collinear)"),
+)
+
+
+
+def _add_advanced(cls) -> None:
+    """The _ADVANCED properties, as annotations of cls: Blender registers a
+    class's annotations, whether written in its body or added here."""
+    for name, label, keywords, tip in _ADVANCED:
+        default = getattr(_D, name)
+        prop = IntProperty if isinstance(default, int) else FloatProperty
+        cls.__annotations__[name] = prop(name=label, default=default, description=tip, **keywords)
+
+
+_add_advanced(DetectionProperties)
+
+
 class DetectionOptions:
     """Mixin: what Detect does besides storing the results."""
 
@@ -77,6 +149,13 @@ class DetectionOptions:
 PARAMETER_NAMES = tuple(DetectionProperties.__annotations__)
 #: Detect's other properties.
 OPTION_NAMES = tuple(DetectionOptions.__annotations__)
+#: The parameters the panel and Detect's redo panel show (issue 17: at most
+#: 6); the panel's Advanced sub-panel, closed by default, holds the rest.
+BASIC_PARAMETERS = ("method", "k", "sigma", "flatness_deg", "max_dihedral_deg")
+ADVANCED_PARAMETERS = tuple(name for name in PARAMETER_NAMES if name not in BASIC_PARAMETERS)
+#: The parameters only the Adaptive method reads (greyed out for Global).
+ADAPTIVE_ONLY = ("candidate_share", "sigma_growth", "k_step", "sigma_max", "k_min",
+                 "max_iterations", "min_candidate_neighbours")
 
 
 def _core_value(name: str, value):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, PointerProperty
 
-from .detection_settings import DetectionOptions, DetectionProperties
+from .detection_settings import PARAMETER_NAMES, DetectionOptions, DetectionProperties
 from .line_settings import LineProperties
 
 
@@ -25,12 +25,27 @@ class SHARPFEATURES_PG_line_settings(LineProperties, bpy.types.PropertyGroup):
 class SHARPFEATURES_PG_settings(DetectionOptions, DetectionProperties, bpy.types.PropertyGroup):
     """Detect's values (``scene.sharp_features``) and the lines' (``.lines``)."""
 
-    show_advanced: BoolProperty(name="Adaptive Bounds", default=False)
     lines: PointerProperty(type=SHARPFEATURES_PG_line_settings)
 
 
+class SCENE_OT_sharp_features_reset_parameters(bpy.types.Operator):
+    """Set every detector parameter of the panel back to its default (the
+    paper's value, or the measured one: core/detect/parameters.py)"""
+
+    bl_idname = "scene.sharp_features_reset_parameters"
+    bl_label = "Reset Parameters"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = context.scene.sharp_features
+        for name in PARAMETER_NAMES:
+            settings.property_unset(name)
+        return {"FINISHED"}
+
+
 #: In registration order: a group before the group that points to it.
-classes = (SHARPFEATURES_PG_line_settings, SHARPFEATURES_PG_settings)
+classes = (SHARPFEATURES_PG_line_settings, SHARPFEATURES_PG_settings,
+           SCENE_OT_sharp_features_reset_parameters)
 
 
 def copy_unset(source, operator, names) -> None:

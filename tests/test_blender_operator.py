@@ -406,6 +406,9 @@ def test_operator_defaults_are_the_core_defaults(blank):
     assert props["max_clusters"].default == d.max_clusters
     assert props["flatness_deg"].default == pytest.approx(d.flatness_deg)
     assert props["max_dihedral_deg"].default == pytest.approx(d.max_dihedral_deg)
+    for field in dataclasses.fields(Parameters):
+        if field.name != "method":
+            assert props[field.name].default == pytest.approx(getattr(d, field.name)), field.name
     assert {i.identifier for i in props["mark_edges"].enum_items} == {
         "NONE", "SHARP", "CREASE", "SEAM", "FREESTYLE"}
     assert props["select"].default is False
@@ -420,7 +423,9 @@ def test_parameter_names_have_one_source(blank, addon):
     assert names == tuple(settings.DetectionProperties.__annotations__)
     assert settings.OPTION_NAMES == ("mark_edges", "select")
     core = settings.Parameters
-    assert set(names) <= {f.name for f in dataclasses.fields(core)}
+    # Every core parameter is one: the panel's Advanced sub-panel holds the
+    # rest, so any run of the command line can be repeated in Blender.
+    assert set(names) == {f.name for f in dataclasses.fields(core)}
     operator = bpy.ops.object.detect_sharp_features.get_rna_type().properties
     scene = bpy.context.scene.sharp_features.bl_rna.properties
     for name in names + settings.OPTION_NAMES:

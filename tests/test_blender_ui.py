@@ -18,6 +18,7 @@ class Recorder:
     def __init__(self, log=None):
         self.log = [] if log is None else log
         self.use_property_split = self.use_property_decorate = False
+        self.active = True
 
     def _child(self, *args, **kwargs):
         return Recorder(self.log)
@@ -29,6 +30,8 @@ class Recorder:
 
     def prop(self, data, name, **kwargs):
         self.log.append(("prop", name))
+        if not self.active:
+            self.log.append(("greyed", name))
 
     def operator(self, idname, text=None, **kwargs):
         self.log.append(("operator", idname))
@@ -69,8 +72,8 @@ def test_panel_shows_parameters_detect_and_the_last_summary(blank, addon):
     obj = cloud_object(bpy, "Cube Cloud", points)
     before = _draw(bpy, addon)
     assert ("operator", "object.detect_sharp_features") in before.log
-    for name in ("method", "k", "sigma", "max_clusters", "flatness_deg", "max_dihedral_deg",
-                 "mark_edges", "select"):
+    for name in ("method", "k", "sigma", "flatness_deg", "max_dihedral_deg", "mark_edges",
+                 "select"):
         assert ("prop", name) in before.log
     assert ("operator", "object.clear_sharp_features") not in before.log
     assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
@@ -84,27 +87,55 @@ def test_panel_shows_parameters_detect_and_the_last_summary(blank, addon):
     assert "original mesh is used" in " ".join(_draw(bpy, addon).texts())
 
 
-def test_panel_draws_every_parameter_from_the_one_list(blank, addon):
-    """The panel draws the mixins' names, in their order; the Adaptive bounds,
-    a subset, fold under a toggle and show for the Adaptive method only."""
+def test_panel_shows_six_parameters_and_the_rest_under_advanced(blank, addon):
+    """The panel draws at most 6 parameters (issue 17); its Advanced
+    sub-panel, closed by default, draws every other one of the mixins'
+    names, in their order, the Adaptive-only ones greyed out for Global."""
     bpy = blank
     cloud_object(bpy, "Cloud", shapes.cube(10)[0])
     settings = addon.operators.detection_settings
-    bounds = addon.ui.panel.ADAPTIVE_BOUNDS
-    assert set(bounds) < set(settings.PARAMETER_NAMES)
+    panel = addon.ui.panel
     scene = bpy.context.scene.sharp_features
-    scene.show_advanced = scene.lines.show_lines = True
-
-    def drawn():
-        return [name for kind, name in _draw(bpy, addon).log if kind == "prop"]
-
-    props = drawn()
-    shown = [n for n in props if n in settings.PARAMETER_NAMES + settings.OPTION_NAMES]
-    assert shown == list(settings.PARAMETER_NAMES + settings.OPTION_NAMES)
+    scene.lines.show_lines = True
+    props = [name for kind, name in _draw(bpy, addon).log if kind == "prop"]
+    basic = [n for n in props if n in settings.PARAMETER_NAMES]
+    assert basic == list(panel.BASIC_PARAMETERS) and len(basic) <= 6
+    assert [n for n in props if n in settings.OPTION_NAMES] == list(settings.OPTION_NAMES)
     lines = addon.operators.line_settings
     assert [n for n in props if n in lines.LINE_PROPERTY_NAMES] == list(lines.LINE_PROPERTY_NAMES)
+
+    advanced = bpy.types.VIEW3D_PT_sharp_features_advanced
+    assert advanced.bl_parent_id == "VIEW3D_PT_sharp_features"
+    assert "DEFAULT_CLOSED" in advanced.bl_options
+
+    def draw_advanced():
+        recorder = Recorder()
+        fake = type("PanelSelf", (), {"layout": recorder})()
+        panel.VIEW3D_PT_sharp_features_advanced.draw(fake, bpy.context)
+        greyed = {name for kind, name in recorder.log if kind == "greyed"}
+        return [(n, n not in greyed) for kind, n in recorder.log if kind == "prop"], recorder.log
+
+    rows, log = draw_advanced()
+    assert [n for n, _ in rows] == [n for n in settings.PARAMETER_NAMES if n not in basic]
+    assert all(active for _, active in rows)
+    assert ("operator", "scene.sharp_features_reset_parameters") in log
     scene.method = "GLOBAL"
-    assert not set(bounds) & set(drawn())
+    rows, _ = draw_advanced()
+    greyed = {n for n, active in rows if not active}
+    assert greyed == set(panel.ADAPTIVE_ONLY) & set(settings.PARAMETER_NAMES)
+    assert {"sigma_max", "k_min", "candidate_share"} <= greyed
+
+
+def test_reset_sets_every_parameter_back_to_its_default(blank, addon):
+    bpy = blank
+    scene = bpy.context.scene.sharp_features
+    d = addon.operators.detection_settings.Parameters()
+    scene.k, scene.noise_factor, scene.method = 12, 4.0, "GLOBAL"
+    scene.mark_edges = "SHARP"
+    assert bpy.ops.scene.sharp_features_reset_parameters() == {"FINISHED"}
+    assert (scene.k, scene.method) == (d.k, "ADAPTIVE")
+    assert scene.noise_factor == pytest.approx(d.noise_factor)
+    assert scene.mark_edges == "SHARP"      # an option, not a parameter: kept
 
 
 def test_panel_shows_progress_while_a_run_is_on(blank, addon):
@@ -134,3 +165,15 @@ def test_object_menu_and_search_entry(blank, addon):
     drawn = [f.__name__ for f in bpy.types.VIEW3D_MT_select_edit_mesh._dyn_ui_initialize()]
     assert "draw_select_menu" in drawn
     assert bpy.ops.object.detect_sharp_features.get_rna_type().name == "Detect Sharp Features"
+
+
+def test_detects_redo_panel_shows_the_basic_parameters_and_the_options(blank, addon):
+    """Adjust Last Operation lists what the main panel shows, not all 30-odd
+    parameters; the Advanced values stay as the sidebar set them."""
+    bpy = blank
+    settings = addon.operators.detection_settings
+    recorder = Recorder()
+    fake = type("OperatorSelf", (), {"layout": recorder})()
+    addon.operators.detect.OBJECT_OT_detect_sharp_features.draw(fake, bpy.context)
+    drawn = [name for kind, name in recorder.log if kind == "prop"]
+    assert drawn == list(settings.BASIC_PARAMETERS + settings.OPTION_NAMES)

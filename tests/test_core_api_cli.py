@@ -175,3 +175,29 @@ def test_cli_example_writes_the_papers_shapes(tmp_path):
     proc = _run("example", "cube-with-hole", "--out", str(out), "--noise", "0.4")
     assert proc.returncode == 0, proc.stderr
     assert 16000 < len(read_points(str(out))) < 18000
+
+
+def test_cli_sets_every_parameter_by_its_own_name(tmp_path, cube):
+    """Every field of Parameters is a flag (the Advanced ones as
+    --their-name), so a run set up in Blender's Advanced sub-panel can be
+    repeated on the command line; a bad value exits 2 with the reason."""
+    import dataclasses
+
+    from core.cli import _parameters, build_parser
+    d = Parameters()
+    changed = {}
+    argv = ["detect", "in.xyz", "--out", "o.txt"]
+    for field in dataclasses.fields(Parameters):
+        value = getattr(d, field.name)
+        if isinstance(value, str):
+            continue
+        changed[field.name] = value + 1 if isinstance(value, int) else value * 0.9
+        flag = "-k" if field.name == "k" else "--" + field.name.replace("_", "-")
+        argv += [flag, repr(changed[field.name])]
+    assert _parameters(build_parser().parse_args(argv)) == dataclasses.replace(d, **changed)
+    points, _ = cube
+    src = tmp_path / "c.xyz"
+    write_points(str(src), points)
+    proc = _run("detect", str(src), "--out", str(tmp_path / "o.txt"), "--noise-factor", "-1")
+    assert proc.returncode == 2 and "noise_factor" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -10,7 +10,7 @@ import pytest
 from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
-from core.detect.flatness import flatness_measure, line_deviation
+from core.detect.flatness import line_deviation
 from core.detect.gauss_map import pair_indices, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours, normalised_frame
 from core.evaluation import shapes
@@ -35,20 +35,15 @@ def test_the_dev_environment_runs_the_compiled_kernels(monkeypatch):
     assert kernels.load() is None and kernels.backend() == "numpy"
 
 
-@pytest.mark.parametrize("k, tail_quantile, tail_factor",
-                         [(20, 0.75, 3.0), (12, 0.75, 3.0), (8, 0.75, 3.0), (20, 0.9, 1.5),
-                          (20, 0.75, 0.0)])
-def test_deviation_equals_the_numpy_flatness_measure(k, tail_quantile, tail_factor):
+@pytest.mark.parametrize("k", [20, 12, 8])
+def test_deviation_equals_the_numpy_line_deviation(k):
     points = _noisy_hole()
     nbr = nearest_neighbours(points, 20)
     which = np.arange(0, len(points), 7)
     lines, valid = triangle_lines(points, which, nbr[which], k, 0.17)
-    expected = flatness_measure(lines, valid, tail_quantile, tail_factor)
-    if tail_factor == 0:
-        np.testing.assert_array_equal(expected, line_deviation(lines, valid))
+    expected = line_deviation(lines, valid)
     got = np.empty(len(which))
-    kernels.load().deviation(points, which, np.ascontiguousarray(nbr[which, :k]), k, 0.17,
-                             tail_quantile, tail_factor, got)
+    kernels.load().deviation(points, which, np.ascontiguousarray(nbr[which, :k]), k, 0.17, got)
     finite = np.isfinite(expected)
     assert (np.isfinite(got) == finite).all()
     np.testing.assert_allclose(got[finite], expected[finite], rtol=0, atol=1e-12)
@@ -74,7 +69,7 @@ def test_fewer_than_three_lines_have_no_direction():
     points = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0.0]])
     which, nbr = np.array([0]), np.array([[1, 2, 3]])
     got = np.empty(1)
-    kernels.load().deviation(points, which, nbr, 3, 0.17, 0.75, 3.0, got)
+    kernels.load().deviation(points, which, nbr, 3, 0.17, got)
     lines, valid = triangle_lines(points, which, nbr, 3, 0.17)
     assert valid.sum() == 2
     assert got[0] == np.inf == line_deviation(lines, valid)[0]

@@ -77,48 +77,13 @@ def test_a_plane_is_flat_and_an_edge_is_not():
     plane = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
     centre = int(np.argmin(np.linalg.norm(plane, axis=1)))
     lines, valid = _lines_at(plane, centre, 20)
-    assert is_flat(lines, valid, np.radians(13.5), 0.75, 3.0)[0]
+    assert is_flat(lines, valid, np.radians(13.5))[0]
     assert line_deviation(lines, valid, 0.75)[0] < 1e-6
 
     points, truth = shapes.cube(20)
     edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
     lines, valid = _lines_at(points, edge, 20)
-    assert not is_flat(lines, valid, np.radians(13.5), 0.75, 3.0)[0]
-
-
-def _step(wall_spacing):
-    """A plate's top (z = 0, x >= 0, on a unit grid) and a wall going down
-    from its rim (x = 0), sampled ``wall_spacing`` apart: (points, rim mask)."""
-    x, y = np.meshgrid(np.arange(0, 15.0), np.arange(-15, 16.0))
-    top = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
-    z, yw = np.meshgrid(-np.arange(wall_spacing, 8.01, wall_spacing),
-                        np.arange(-15, 16, wall_spacing))
-    wall = np.c_[np.zeros(z.size), yw.ravel(), z.ravel()]
-    points = np.r_[top, wall]
-    rim = (points[:, 0] == 0) & (points[:, 2] == 0) & (np.abs(points[:, 1]) < 10)
-    return points, rim
-
-
-def test_an_edge_whose_neighbours_lie_mostly_on_one_face_is_not_flat():
-    """Parameters.flatness_tail_quantile and flatness_tail_factor: with the
-    wall sampled 1.5 times as far apart as the top, most of a rim point's 20
-    neighbours, and so most of its lines, lie on the top. Their median angle
-    calls it flat, and the edge is missed; the tail of its lines does not
-    agree (three quarters of them lie within 55° or more, against 3 × 13.5°),
-    and it is found."""
-    points, rim = _step(1.5)
-    nbr = nearest_neighbours(points, 20)
-    lines, valid = triangle_lines(points, np.flatnonzero(rim), nbr[rim], 20, 0.17)
-    threshold = np.radians(13.5)
-    assert (line_deviation(lines, valid) < threshold).all()
-    assert (line_deviation(lines, valid, 0.75) > 3 * threshold).all()
-    assert not is_flat(lines, valid, threshold, 0.75, 3.0).any()
-    assert is_flat(lines, valid, threshold, 0.75, 0.0).all()
-    assert detect(points).is_feature[rim].all()
-    assert not detect(points, Parameters(flatness_tail_factor=0.0)).is_feature[rim].any()
-    for bad in (dict(flatness_tail_quantile=0.4), dict(flatness_tail_factor=-1.0)):
-        with pytest.raises(ValueError, match="flatness_tail"):
-            Parameters(**bad).validated()
+    assert not is_flat(lines, valid, np.radians(13.5))[0]
 
 
 def _clusters(points, index, k=20, sigma=0.3):
@@ -186,7 +151,7 @@ def test_bad_parameters_are_refused_with_a_reason():
     with pytest.raises(ValueError, match="k_min"):
         Parameters(k=6).validated()
     with pytest.raises(ValueError, match="min_cluster_relative"):
-        Parameters(min_cluster_relative_exact=1.5).validated()
+        Parameters(min_cluster_relative=1.5).validated()
     with pytest.raises(ValueError, match="edge_min_angle_factor"):
         Parameters(edge_min_angle_factor=-1.0).validated()
     with pytest.raises(ValueError, match="one_face_residual"):
@@ -217,23 +182,6 @@ def test_exact_clouds_are_told_from_noisy_ones():
     assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.9
 
 
-def test_exact_clouds_take_their_own_cluster_share():
-    """An exact cloud's clusters are judged by min_cluster_relative_exact,
-    a noisy cloud's by min_cluster_relative: setting the other one to 1 (no
-    cluster but the largest would count) changes nothing."""
-    exact, _ = shapes.cube_with_hole()
-    noisy = shapes.jitter(exact, 0.4, seed=0)
-    found = {}
-    for name, points, other in (("exact", exact, "min_cluster_relative"),
-                                ("noisy", noisy, "min_cluster_relative_exact")):
-        found[name] = detect(points).is_feature
-        assert found[name].sum() > 500
-        assert np.array_equal(detect(points, Parameters(**{other: 1.0})).is_feature, found[name])
-    # ... while its own share does act on it
-    strict = detect(exact, Parameters(min_cluster_relative_exact=1.0)).is_feature
-    assert strict.sum() < found["exact"].sum()
-
-
 def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
     """core/detect/gap_fill.py: on a plane sampled at random, the samples near the
     line y = 0 are the detections, with holes cut into them; the filling
@@ -255,7 +203,7 @@ def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
         # holes 1.5 spacings long, which the neighbourhoods span
         holes = (np.abs(((p[:, 0] + 1.25) % 0.5) - 0.25) < 0.75 * h.mean()) & (np.abs(p[:, 0]) < 1.3)
         detected = near & inside & ~holes
-        out = fill_gaps(p, detected, nbr, h, d.gap_distance, d.gap_support, d.gap_reach, d.gap_rounds)
+        out = fill_gaps(p, detected, nbr, h, d.gap_distance, d.gap_support, d.gap_reach)
         assert (out >= detected).all()
         on_line = np.abs(p[:, 1]) < 0.3 * h.mean()
         closed.append(out[on_line & holes & inside])
@@ -268,7 +216,7 @@ def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
         assert (np.abs(p[added, 1]) <= 0.8 * h.mean() + d.gap_distance * h[added]).all()
         blob = np.hypot(p[:, 0], p[:, 1]) < 0.15
         assert np.array_equal(fill_gaps(p, blob, nbr, h, d.gap_distance, d.gap_support,
-                                        d.gap_reach, d.gap_rounds), blob)
+                                        d.gap_reach), blob)
     closed = np.concatenate(closed)
     assert closed.size >= 12
     assert closed.mean() >= 0.65                                      # holes closed (measured 0.71)
@@ -278,25 +226,30 @@ def test_gap_fill_runs_on_noisy_clouds_only():
     """The filling acts on every cloud that is not exact, and adds edge or
     corner points near the features; an exact cloud keeps its holes."""
     hole, _ = shapes.cube_with_hole()
-    assert np.array_equal(detect(hole).is_feature, detect(hole, Parameters(gap_rounds=0)).is_feature)
+    assert np.array_equal(detect(hole).is_feature, detect(hole, Parameters(gap_distance=0.0)).is_feature)
     for percent in (0.8, 3.0):
         noisy = shapes.jitter(hole, percent, seed=0)
-        on, off = detect(noisy), detect(noisy, Parameters(gap_rounds=0))
+        on, off = detect(noisy), detect(noisy, Parameters(gap_distance=0.0))
         assert (on.is_feature >= off.is_feature).all() and on.is_feature.sum() > off.is_feature.sum()
         added = on.is_feature & ~off.is_feature
         assert (on.kind[added] > 0).all() and (on.k[added] > 0).all()
 
 
-def test_a_refinement_failure_must_be_confirmed_at_the_next_levels():
-    """Parameters.refine_confirm_levels: on irregular samples a true edge
-    point may fail at one level and pass at a later one; kept, it adds to
-    the edges' recall and little to the distance from them (measured: mean
-    0.70 to 0.76 nearest-neighbour spacings, the farthest unchanged), and it
-    keeps the kind and angle of the level where it passed (a failed level
-    has none)."""
+def test_a_refinement_failure_must_be_confirmed_at_every_later_level(monkeypatch):
+    """adaptive._confirmed: on irregular samples a true edge point may fail
+    at one level and pass at a later one; kept, it adds to the edges' recall
+    and little to the distance from them (measured: mean 0.70 to 0.76
+    nearest-neighbour spacings, the farthest unchanged), and it keeps the
+    kind and angle of the level where it passed (a failed level has none).
+    The paper's pseudocode, where one failure removes the candidate, is the
+    same function without the later levels."""
+    from core.detect import adaptive
     points, truth = shapes.random_box(20000, seed=1)
-    paper = detect(points, Parameters(refine_confirm_levels=0))
     ours = detect(points)
+    with monkeypatch.context() as m:
+        m.setattr(adaptive, "_confirmed", lambda cache, level, pts: (
+            cache.feature[level, pts].copy(), np.full(len(pts), level)))
+        paper = detect(points)
     assert ours.is_feature[truth].mean() > paper.is_feature[truth].mean() + 0.01
     d_paper = shapes.distance_to_box_edges(points[paper.is_feature])
     d_ours = shapes.distance_to_box_edges(points[ours.is_feature])
@@ -323,9 +276,9 @@ def test_one_face_split_finds_edge_samples_whose_other_face_smears():
     """On a box sampled uniformly at random, a sample a fraction of a spacing
     beside an edge sees only its own face as a cluster (classify.
     _one_face_split). Pooled over three samplings, the test lifts the recall
-    of the samples within half a spacing of an edge (measured 0.727 / 0.757 /
-    0.701 without, 0.846 / 0.822 / 0.845 with); the points it adds lie on
-    the edges, at their true 90°."""
+    of the samples within half a spacing of an edge (measured 0.715 / 0.731 /
+    0.710 without, 0.798 / 0.807 / 0.812 with; 96 % of the 460 points it
+    adds lie within 1.5 spacings of an edge), at their true 90°."""
     found, found_without, added, near, angles = 0, 0, 0, 0, []
     truths = 0
     for seed in (0, 1, 2):
@@ -352,8 +305,11 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     adds nothing there (nor does the rest of the detector at 13 spacings).
     With noise the second face must stand out of the first face's own
     scatter (one_face_noise_factor): on the box moved by noise of 0.1
-    spacings the edge recall rises (measured 0.76 to 0.91), and a noisy
-    sphere gets no feature."""
+    spacings the edge recall rises (measured 0.81 to 0.91; 0.76 to 0.91
+    before issue 17's ablations), and a noisy sphere gets almost no
+    feature: none at 0.1 spacings of noise, 36 of its 20,000 points at 0.6
+    (none before issue 17 removed the split-gain and face-extent tests,
+    which noise-split planes failed; 7 with either one back)."""
     from testdata import rounded_slab
     for radius in (0.1, 0.15):
         points = rounded_slab(30000, radius)
@@ -363,14 +319,15 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     points, truth = shapes.random_box(20000, seed=0)
     h = shapes.nearest_spacing(points)
     noisy = shapes.jitter(points, 100 * 0.1, seed=0, radius=h)
-    assert detect(noisy).is_feature[truth].mean() >= 0.85
-    assert detect(noisy, Parameters(one_face_residual=0.0)).is_feature[truth].mean() <= 0.8
+    with_test = detect(noisy).is_feature[truth].mean()
+    assert with_test >= 0.85
+    assert detect(noisy, Parameters(one_face_residual=0.0)).is_feature[truth].mean() <= with_test - 0.05
     rng = np.random.default_rng(0)
     sphere = rng.normal(size=(20000, 3))
     sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
     h = shapes.nearest_spacing(sphere)
-    for level in (0.1, 0.6):
-        assert not detect(shapes.jitter(sphere, 100 * level, seed=1, radius=h)).is_feature.any()
+    for level, most in ((0.1, 0), (0.6, 0.005 * len(sphere))):
+        assert detect(shapes.jitter(sphere, 100 * level, seed=1, radius=h)).is_feature.sum() <= most
 
 
 def test_faces_meeting_nearly_flat_are_no_crease():

@@ -5,13 +5,16 @@ from __future__ import annotations
 import bpy
 
 from ..operators.blender_data import display, object_data
-from ..operators.detection_settings import OPTION_NAMES, PARAMETER_NAMES
+from ..operators.detection_settings import (
+    ADAPTIVE_ONLY,
+    ADVANCED_PARAMETERS,
+    BASIC_PARAMETERS,
+    OPTION_NAMES,
+    PARAMETER_NAMES,
+)
 from ..operators.line_settings import LINE_PARAMETER_NAMES, LINE_PROPERTY_NAMES
 from ..operators.modal import jobs
 from ..operators.runtime import core_problem
-
-#: The parameters only the Adaptive method reads, folded under a toggle.
-ADAPTIVE_BOUNDS = ("sigma_max", "k_min", "max_iterations", "candidate_share")
 
 
 def _wrapped(layout, text: str, icon: str = "NONE", width: int = 42) -> None:
@@ -59,15 +62,8 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
         col = layout.column()
         col.use_property_split = True
         col.use_property_decorate = False
-        for name in PARAMETER_NAMES:
-            if name not in ADAPTIVE_BOUNDS:
-                col.prop(settings, name)
-            elif name == ADAPTIVE_BOUNDS[0] and settings.method == "ADAPTIVE":
-                col.prop(settings, "show_advanced", toggle=False)
-                if settings.show_advanced:
-                    sub = col.column(align=True)
-                    for bound in ADAPTIVE_BOUNDS:
-                        sub.prop(settings, bound)
+        for name in BASIC_PARAMETERS:
+            col.prop(settings, name)
         col.separator()
         for name in OPTION_NAMES:
             col.prop(settings, name)
@@ -109,6 +105,35 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
             row.operator("object.clear_sharp_features", text="Clear", icon="X")
 
 
+class VIEW3D_PT_sharp_features_advanced(bpy.types.Panel):
+    """Every other detector parameter, closed by default: the defaults are
+    the paper's or measured (core/detect/parameters.py), and Detect passes
+    these values on as the main panel's."""
+
+    bl_label = "Advanced"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Sharp Features"
+    bl_parent_id = "VIEW3D_PT_sharp_features"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.mode in {"OBJECT", "EDIT_MESH"} and core_problem() is None
+
+    def draw(self, context):
+        settings = context.scene.sharp_features
+        col = self.layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        adaptive = settings.method == "ADAPTIVE"
+        for name in ADVANCED_PARAMETERS:
+            row = col.row()
+            row.active = adaptive or name not in ADAPTIVE_ONLY
+            row.prop(settings, name)
+        col.operator("scene.sharp_features_reset_parameters", icon="LOOP_BACK")
+
+
 def _pass_on(op, settings, names) -> None:
     """The button's operator properties: the scene's values, set explicitly."""
     for name in names:
@@ -145,5 +170,5 @@ def draw_select_menu(self, context):
     op.select = True
 
 
-classes = (VIEW3D_PT_sharp_features,)
+classes = (VIEW3D_PT_sharp_features, VIEW3D_PT_sharp_features_advanced)
 MENUS = (("VIEW3D_MT_object", draw_object_menu), ("VIEW3D_MT_select_edit_mesh", draw_select_menu))

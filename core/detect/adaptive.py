@@ -4,9 +4,9 @@ The first pass (flatness test and Gauss map clustering at σ low and k high)
 gives many candidates. Then, for each candidate whose neighbourhood holds at
 least ``candidate_share`` candidates, σ is raised by 10 % and k lowered by one,
 and the candidate and its candidate neighbours are tested again at those
-values; whoever fails, and fails again at the next
-``Parameters.refine_confirm_levels`` levels, is removed for good ("the final
-set of detected features is a subset of the feature candidates", §5). This
+values; whoever fails, and fails again at every later level, is removed
+for good ("the final set of detected features is a subset of the feature
+candidates", §5). This
 repeats until no candidate's neighbourhood is that dense, or a bound is
 reached (σ_max, k_min, iterations).
 Isolated candidates, with at most one candidate neighbour, are removed last.
@@ -89,12 +89,6 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         # on a true line once k is small (at k = 8 a line alone is 40 %).
         threshold = params.candidate_share * np.sqrt(ks[0] / k_c)
         is_dense = share >= threshold
-        if params.max_band_width > 0 and is_dense.any():
-            # A dense neighbourhood whose candidates already form a thin
-            # line is the sparse set §4.2 asks for: it is refined no further.
-            d = c[is_dense]
-            width = _band_width(cache.points, cand, nbr, d, ks[level[d]])
-            is_dense[is_dense] = width > params.max_band_width * cache.spacing[d]
         dense = c[is_dense]
         if not dense.size:
             break
@@ -110,19 +104,7 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
         for L in np.unique(at):
             pts = np.unique(who[at == L])
             cache.ensure(L, pts)
-            ok = cache.feature[L, pts]
-            at_level = np.full(len(pts), L)
-            # A failure counts once the next levels confirm it: on uneven
-            # samples the test flips between neighbouring levels (k one
-            # smaller, σ 10 % larger) on true features too.
-            for extra in range(1, params.refine_confirm_levels + 1):
-                if L + extra > top_level or ok.all():
-                    break
-                again = np.flatnonzero(~ok)
-                cache.ensure(L + extra, pts[again])
-                rescued = again[cache.feature[L + extra, pts[again]]]
-                ok[rescued] = True
-                at_level[rescued] = L + extra
+            ok, at_level = _confirmed(cache, L, pts)
             failed[pts[~ok]] = True
             passed = pts[ok]
             accepted[passed] = np.maximum(accepted[passed], at_level[ok])
@@ -136,21 +118,26 @@ def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,
     return cand, accepted
 
 
-def _band_width(points: np.ndarray, cand: np.ndarray, nbr: np.ndarray, c: np.ndarray,
-                k_c: np.ndarray) -> np.ndarray:
-    """(M,) how wide each point c's candidate set is across its line: the
-    square root of the middle principal variance of the positions of c and
-    of its candidate neighbours among its k_c nearest. One row of samples
-    gives about 0 (plus the positions' noise), a band w samples wide about
-    w/sqrt(12) spacings, and a blob or a corner's branches more."""
-    nb = nbr[c]
-    w = np.concatenate([np.ones((len(c), 1)), (cand[nb] & _within(nbr, k_c))], axis=1)
-    pos = np.concatenate([points[c][:, None, :], points[nb]], axis=1)       # (M, K+1, 3)
-    count = w.sum(axis=1)
-    mean = np.einsum("mk,mkd->md", w, pos) / count[:, None]
-    centred = pos - mean[:, None, :]
-    cov = np.einsum("mk,mki,mkj->mij", w, centred, centred) / count[:, None, None]
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, 1], 0.0))
+def _confirmed(cache: LevelCache, level: int, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) whether each point pts passes at ``level`` or at any later level,
+    and (M,) the first level where it passes (``level`` where it fails).
+
+    Our addition to §4.3: a failure counts only if every later level
+    confirms it. On uneven samples the test flips between neighbouring
+    levels (k one smaller, σ 10 % larger) on true features too; the planes
+    split into two clusters that this lets through are no edge by
+    ``edge_min_angle_factor`` (docs/results.md, refine_confirm_levels)."""
+    ok = cache.feature[level, pts].copy()
+    at_level = np.full(len(pts), level)
+    for later in range(level + 1, len(cache.levels)):
+        if ok.all():
+            break
+        again = np.flatnonzero(~ok)
+        cache.ensure(later, pts[again])
+        rescued = again[cache.feature[later, pts[again]]]
+        ok[rescued] = True
+        at_level[rescued] = later
+    return ok, at_level
 
 
 def _within(nbr: np.ndarray, k_c: np.ndarray) -> np.ndarray:

@@ -9,13 +9,11 @@ least ``min_relative`` of the largest cluster (Parameters.min_cluster_share,
 min_cluster_relative). Lines make opposite clusters one cluster by
 construction.
 
-A cluster that counts is a face only if it passes two geometric tests on the
-neighbours that carry it (our additions, each a ratio and so scale-free):
-they spread in two directions (:func:`face_extent_ok`), and the other faces'
-neighbours lie on one side of its plane (:func:`face_one_sided`). A feature
+A cluster that counts is a face only if at least three neighbours carry it
+(:func:`face_members_ok`) and the other faces' neighbours lie on one side of
+its plane (:func:`face_one_sided`; our addition, a ratio and so scale-free). A feature
 point then lies near the line where two face planes meet
-(:func:`edge_distance`), and those planes explain its neighbours much better
-than one plane does (:func:`split_gain`). These keep the paper's aim, "a
+(:func:`edge_distance`). These keep the paper's aim, "a
 relatively sparse set of points lying on the sharp feature" (§4.2), under
 noise and at acute angles.
 
@@ -79,26 +77,10 @@ def face_votes(labels: np.ndarray, valid: np.ndarray, top: np.ndarray,
     return votes
 
 
-def face_extent_ok(offsets: np.ndarray, votes: np.ndarray, min_votes: int,
-                   min_ratio: float) -> np.ndarray:
-    """(B, m) whether each cluster is carried by a surface patch, not a row of points.
-
-    A face's neighbours (those with at least ``min_votes`` lines in its
-    cluster) must spread in two directions: the second principal variance of
-    their positions is at least ``min_ratio`` of the first. A point beside an
-    edge sees the nearest row of the other face as one plane through itself
-    and that row, which gives a tight cluster of equal lines; its members are
-    collinear, so it fails here. Scale-free: a ratio of variances.
-    """
-    w = (votes >= min_votes).astype(np.float64)                            # (B, k, m)
-    count = w.sum(axis=1)                                                  # (B, m)
-    mean = np.einsum("bkm,bkd->bmd", w, offsets) / np.maximum(count, 1)[:, :, None]
-    centred = offsets[:, None, :, :] - mean[:, :, None, :]                 # (B, m, k, 3)
-    cov = np.einsum("bkm,bmki,bmkj->bmij", w, centred, centred)
-    eig = np.linalg.eigvalsh(cov)                                          # ascending
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(eig[..., 2] > 0, eig[..., 1] / eig[..., 2], 0.0)
-    return (count >= 3) & (ratio >= min_ratio)
+def face_members_ok(votes: np.ndarray, min_votes: int) -> np.ndarray:
+    """(B, m) whether each cluster is carried by at least 3 neighbours (those
+    with at least ``min_votes`` lines in it): fewer fit no plane."""
+    return (votes >= min_votes).sum(axis=1) >= 3
 
 
 def face_normals(lines: np.ndarray, valid: np.ndarray, labels: np.ndarray,
@@ -180,31 +162,6 @@ def edge_distance(normal: np.ndarray, offset: np.ndarray, usable: np.ndarray) ->
                 q = (da * da - 2 * c * da * db + db * db) / det
             best = np.where(ok, np.minimum(best, np.sqrt(np.maximum(q, 0.0))), best)
     return best
-
-
-def split_gain(offsets: np.ndarray, member: np.ndarray, normal: np.ndarray,
-               offset: np.ndarray, usable: np.ndarray) -> np.ndarray:
-    """(B,) how much better the faces' planes fit their neighbours than one plane.
-
-    The RMS distance of the faces' neighbours to one least-squares plane,
-    over their RMS distance to the nearest of their own faces' planes. A
-    true crease is explained by its faces down to the noise, so the gain is
-    large (unbounded on exact data); one noisy plane split into fragments
-    gains almost nothing. Scale-free: a ratio of lengths.
-    """
-    use = member & usable[:, None, :]
-    inside = use.any(axis=2)                                                # (B, k)
-    w = inside.astype(np.float64)
-    count = np.maximum(w.sum(axis=1), 1.0)
-    mean = np.einsum("bk,bkd->bd", w, offsets) / count[:, None]
-    centred = offsets - mean[:, None, :]
-    cov = np.einsum("bk,bki,bkj->bij", w, centred, centred) / count[:, None, None]
-    one = np.sqrt(np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
-    dist = np.abs(np.einsum("bkd,bmd->bkm", offsets, normal) - offset[:, None, :])
-    dist = np.where(use, dist, np.inf).min(axis=2)
-    two = np.sqrt((np.where(inside, dist, 0.0) ** 2).sum(axis=1) / count)
-    scale = np.sqrt((centred ** 2).sum(axis=2).max(axis=1)) + 1e-300
-    return one / np.maximum(two, 1e-9 * scale)
 
 
 def distinct_faces(normals: np.ndarray, faces: np.ndarray, min_angle: float) -> np.ndarray:

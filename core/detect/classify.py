@@ -20,13 +20,12 @@ from .analysis import (
     distinct_face_mask,
     distinct_faces,
     edge_distance,
-    face_extent_ok,
+    face_members_ok,
     face_normals,
     face_one_sided,
     face_planes,
     face_votes,
     significant_clusters,
-    split_gain,
 )
 from .clustering import cluster_lines
 from .flatness import flat_points, is_flat
@@ -98,8 +97,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
         # Compiled, the flatness test needs no line arrays: they are built
         # below for the few points that are not flat.
         level_flat = flat_points(compiled, points, centres, nbr, k, params.min_triangle_sine,
-                                 flatness, params.flatness_tail_quantile,
-                                 params.flatness_tail_factor)
+                                 flatness)
         flat[sel] = level_flat
         todo = np.flatnonzero(~level_flat)
         if not todo.size:
@@ -109,8 +107,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     else:
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         if flatness is not None:
-            level_flat = is_flat(lines, valid, flatness, params.flatness_tail_quantile,
-                                 params.flatness_tail_factor)
+            level_flat = is_flat(lines, valid, flatness)
             flat[sel] = level_flat
             todo = np.flatnonzero(~level_flat)
             if not todo.size:
@@ -138,7 +135,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     progress.tick()
     offsets = points[nbr[h]] - points[centres[h]][:, None, :]
     votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
-    faces = top_ok[h] & face_extent_ok(offsets, votes, 2, params.min_face_extent)
+    faces = top_ok[h] & face_members_ok(votes, 2)
     normals = face_normals(lines[h], valid[h], labels[h], top[h])
     progress.tick()
     planes = face_planes(offsets, votes, faces, 2)
@@ -166,7 +163,7 @@ def _face_tests(offsets, votes, faces, normals, planes, h, params: Parameters, p
     depend on the others, so it may be fitted before the one-sided test);
     h (B,) the points' local spacings. Returns the faces left after the
     one-sided test, and whether the point lies within ``max_edge_distance``
-    spacings of the line where two of them meet, with ``min_split_gain``.
+    spacings of the line where two of them meet.
     """
     faces = faces & face_one_sided(offsets, votes, normals, faces, 2, params.max_face_mix)
     # On the feature, not beside it: p must lie near the line where two of
@@ -175,8 +172,6 @@ def _face_tests(offsets, votes, faces, normals, planes, h, params: Parameters, p
     member, normal, offset, usable = planes
     usable = usable & faces
     hit = edge_distance(normal, offset, usable) <= params.max_edge_distance * h
-    if params.min_split_gain > 0:
-        hit &= split_gain(offsets, member, normal, offset, usable) >= params.min_split_gain
     return faces, hit
 
 
@@ -214,10 +209,10 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     the neighbours further from the plane of the one face than ``one_face_residual`` local spacings
     plus ``one_face_noise_factor`` times the RMS height of the face's own
     neighbours above it are taken as a second face, and the point is an edge
-    when the two faces pass the same tests as Gauss-map faces: spread in two
-    directions, each with the other on one side, their line within
-    ``max_edge_distance`` of the point, ``min_split_gain``, normals more
-    than ``edge_min_angle_factor``·σ apart, and a dihedral angle below
+    when the two faces pass the same tests as Gauss-map faces: at least
+    three neighbours each, each with the other on one side, their line
+    within ``max_edge_distance`` of the point, normals more than
+    ``edge_min_angle_factor``·σ apart, and a dihedral angle below
     ``max_dihedral_deg``. Writes into ``result`` at ``out``.
     """
     offsets = points[nbr] - points[centres][:, None, :]                     # (B, k, 3)
@@ -232,7 +227,7 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     off_plane = height > (params.one_face_residual * h + params.one_face_noise_factor * rms)[:, None]
     # Votes as face_votes gives them: 2 marks a member of a face.
     two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
-    faces = np.repeat(usable, 2, axis=1) & face_extent_ok(offsets, two, 2, params.min_face_extent)
+    faces = np.repeat(usable, 2, axis=1) & face_members_ok(two, 2)
     planes = face_planes(offsets, two, faces, 2)
     _, normal, _, usable = planes
     # The faces' directions are their fitted planes' normals: a point with

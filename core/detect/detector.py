@@ -9,7 +9,6 @@ adaptive method then refines the candidates (§4.3).
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -231,22 +230,19 @@ def detect(points, params: Parameters = Parameters(),
     projected = False
     plain = neighbours
     if exact:
-        # No noise to measure: the paper's thresholds hold as they are, and
-        # a small cluster of lines is a narrow face, not scattered noise.
+        # No noise to measure: the paper's thresholds hold as they are.
         floor = {k: 0.0 for k, _ in nominal}
-        tests = dataclasses.replace(params, min_cluster_relative=params.min_cluster_relative_exact)
     else:
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
                                                                    nominal, params, prog)
-        tests = params
-    levels = [(k, max(s, params.noise_sigma_factor * floor[k])) for k, s in nominal]
-    flatness = max(np.radians(params.flatness_deg), params.noise_flatness_factor * floor[params.k])
+    levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
+    flatness = max(np.radians(params.flatness_deg), params.noise_factor * floor[params.k])
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
-    cache = LevelCache(frame, neighbours, spacing, levels, tests, prog)
+    cache = LevelCache(frame, neighbours, spacing, levels, params, prog)
     everyone = np.arange(n)
     first = classify_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
-                        tests, prog, flatness=flatness)
+                        params, prog, flatness=flatness)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -266,11 +262,11 @@ def detect(points, params: Parameters = Parameters(),
         prog.stage(0.95, 1.0)
         features, accepted = refine(cache, features, accepted, prog)
     filled = None
-    if not exact and params.gap_rounds > 0:
+    if not exact and params.gap_distance > 0:
         detected = features
+        prog.tick()
         features = fill_gaps(frame, detected, plain, spacing, params.gap_distance,
-                             params.gap_support, params.gap_reach, params.gap_rounds,
-                             tick=prog.tick)
+                             params.gap_support, params.gap_reach)
         filled = np.flatnonzero(features & ~detected)
     folds = None
     fold_k = min(params.fold_k, n - 1)

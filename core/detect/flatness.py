@@ -5,21 +5,13 @@ parallel, then the underlying surface is nearly flat at p." The test takes
 the median direction of the lines, the principal axis of their orientation
 tensor Σ u uᵀ (the axial analogue of a mean direction), and the *median* of
 the lines' angles to it. Below the threshold (15 % of 90°, about 13°) the
-point is flat and no feature candidate, unless its tail says otherwise
-(below).
+point is flat and no feature candidate.
 
 The paper speaks of the "standard deviation of these angles". We take the
 median instead: the normal of a triangle with a short or steep edge is
 dominated by position noise, so on a noisy plane a few such lines make the
 RMS large while most lines agree; the median is what the bulk of the lines
-says (see core/detect/noise.py for the rest of the noise handling). But an
-edge point whose neighbours lie mostly on one face has most of its lines on
-that face too, and its median passes as flat. So a point is flat only when the
-tail of its lines agrees as well: the angle within which
-``Parameters.flatness_tail_quantile`` (three quarters) of them lie must stay
-below ``flatness_tail_factor`` (3) times the threshold. Noise tilts a
-quarter of a plane's lines that far almost never; a second face does it
-outright.
+says (see core/detect/noise.py for the rest of the noise handling).
 """
 
 from __future__ import annotations
@@ -52,19 +44,6 @@ def line_deviation(lines: np.ndarray, valid: np.ndarray, quantile: float = 0.5) 
     return _angle_at(*_sorted_cosines(lines, valid), quantile)
 
 
-def flatness_measure(lines: np.ndarray, valid: np.ndarray, tail_quantile: float,
-                     tail_factor: float) -> np.ndarray:
-    """(B,) radians: the larger of the lines' median angle and their angle at
-    ``tail_quantile`` over ``tail_factor`` (the tail ignored for a factor of
-    0). Below a threshold θ it means: the median within θ and the tail
-    within tail_factor·θ."""
-    cos, count = _sorted_cosines(lines, valid)
-    median = _angle_at(cos, count, 0.5)
-    if tail_factor <= 0:
-        return median
-    return np.maximum(median, _angle_at(cos, count, tail_quantile) / tail_factor)
-
-
 def _sorted_cosines(lines: np.ndarray, valid: np.ndarray):
     """((B, n) the |cosines| of the lines to their principal axis, ascending,
     with -1 for the invalid ones; (B,) the number of valid lines)."""
@@ -89,16 +68,15 @@ def _angle_at(cos: np.ndarray, count: np.ndarray, quantile: float) -> np.ndarray
     return np.where(count >= 3, np.arccos(np.clip(at, 0.0, 1.0)), np.inf)
 
 
-def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float,
-            tail_quantile: float, tail_factor: float) -> np.ndarray:
-    """(B,) True where the neighbourhood passes the flatness test
-    (:func:`flatness_measure` below ``threshold``, radians)."""
-    return flatness_measure(lines, valid, tail_quantile, tail_factor) < threshold
+def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
+    """(B,) True where the neighbourhood passes the flatness test: the lines'
+    median angle to their principal axis (:func:`line_deviation`) below
+    ``threshold`` (radians)."""
+    return line_deviation(lines, valid) < threshold
 
 
 def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: np.ndarray,
-                k: int, min_sine: float, threshold: float, tail_quantile: float,
-                tail_factor: float) -> np.ndarray:
+                k: int, min_sine: float, threshold: float) -> np.ndarray:
     """(B,) is_flat of the lines of points ``centres`` over their k nearest
     ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
     (core/detect/kernels.py), which builds the lines as gauss_map.triangle_lines does."""
@@ -106,5 +84,5 @@ def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: n
     compiled.deviation(np.ascontiguousarray(points, dtype=np.float64),
                        np.ascontiguousarray(centres, dtype=np.int64),
                        np.ascontiguousarray(neighbours[:, :k], dtype=np.int64), k,
-                       float(min_sine), float(tail_quantile), float(tail_factor), dev)
+                       float(min_sine), dev)
     return dev < threshold

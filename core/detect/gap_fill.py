@@ -6,8 +6,10 @@ form a dotted line, and the points in its holes failed by chance, not
 because they lie off the feature. So a point is taken as well when its
 accepted neighbours form a line (one principal direction), it lies within
 ``distance`` local spacings of that line, between their ends along it (so
-lines are not extended past their ends), and near one of them. Repeated a
-few rounds, a hole closes from both sides.
+lines are not extended past their ends), and within ``reach`` of one of
+them, so a hole closes that far from each of its ends. One pass: three
+rounds, as until issue 17, changed the fold scores by 0.002 only
+(docs/results.md, Parameter ablations of issue 17).
 
 It runs on every cloud that is not exact (Parameters.exact_line_deg). The
 bound on the reach keeps points midway between two parallel lines out,
@@ -27,8 +29,7 @@ LINE_RATIO = 0.2
 
 
 def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
-              spacing: np.ndarray, distance: float, support: int, reach: float,
-              rounds: int, tick=None) -> np.ndarray:
+              spacing: np.ndarray, distance: float, support: int, reach: float) -> np.ndarray:
     """(N,) bool: ``features`` with the gaps of its lines filled.
 
     points (N, 3); features (N,) bool; neighbours (N, K) int, each row the K
@@ -36,36 +37,30 @@ def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
     how far from the line of its accepted neighbours a point may lie, in
     spacings; support: how many accepted neighbours it needs; reach: how
     far, in local spacings, its nearest accepted neighbour may be (a hole
-    closes from its ends, a round at a time; nothing is taken midway
-    between two parallel lines, whose detections also form "a line" across
-    them); rounds: how many times to repeat. tick: called between rounds.
+    closes from its ends; nothing is taken midway between two parallel
+    lines, whose detections also form "a line" across them).
     """
     out = features.copy()
-    for _ in range(rounds):
-        if tick is not None:
-            tick()
-        q = np.flatnonzero(~out & (out[neighbours].sum(axis=1) >= support))
-        if not q.size:
-            break
-        nb = neighbours[q]
-        m = out[nb].astype(np.float64)                                       # (Q, K)
-        pos = points[nb]
-        count = m.sum(axis=1)
-        centre = np.einsum("qk,qkd->qd", m, pos) / count[:, None]
-        centred = (pos - centre[:, None, :]) * m[:, :, None]
-        var, vec = np.linalg.eigh(np.einsum("qki,qkj->qij", centred, centred) / count[:, None, None])
-        direction = vec[:, :, 2]
-        line_like = var[:, 1] <= LINE_RATIO * var[:, 2]
-        rel = points[q] - centre
-        along = np.einsum("qd,qd->q", rel, direction)
-        off = np.linalg.norm(rel - along[:, None] * direction, axis=1)
-        ts = np.einsum("qkd,qd->qk", pos - centre[:, None, :], direction)
-        lo = np.where(m > 0, ts, np.inf).min(axis=1)
-        hi = np.where(m > 0, ts, -np.inf).max(axis=1)
-        gap = np.where(m > 0, np.linalg.norm(pos - points[q][:, None, :], axis=2), np.inf)
-        near = gap.min(axis=1) <= reach * spacing[q]
-        add = q[near & line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])]
-        if not add.size:
-            break
-        out[add] = True
+    q = np.flatnonzero(~out & (out[neighbours].sum(axis=1) >= support))
+    if not q.size:
+        return out
+    nb = neighbours[q]
+    m = out[nb].astype(np.float64)                                       # (Q, K)
+    pos = points[nb]
+    count = m.sum(axis=1)
+    centre = np.einsum("qk,qkd->qd", m, pos) / count[:, None]
+    centred = (pos - centre[:, None, :]) * m[:, :, None]
+    var, vec = np.linalg.eigh(np.einsum("qki,qkj->qij", centred, centred) / count[:, None, None])
+    direction = vec[:, :, 2]
+    line_like = var[:, 1] <= LINE_RATIO * var[:, 2]
+    rel = points[q] - centre
+    along = np.einsum("qd,qd->q", rel, direction)
+    off = np.linalg.norm(rel - along[:, None] * direction, axis=1)
+    ts = np.einsum("qkd,qd->qk", pos - centre[:, None, :], direction)
+    lo = np.where(m > 0, ts, np.inf).min(axis=1)
+    hi = np.where(m > 0, ts, -np.inf).max(axis=1)
+    gap = np.where(m > 0, np.linalg.norm(pos - points[q][:, None, :], axis=2), np.inf)
+    near = gap.min(axis=1) <= reach * spacing[q]
+    add = q[near & line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])]
+    out[add] = True
     return out

@@ -51,7 +51,7 @@ def _try_each(k) -> None:
     points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]], dtype=np.float64)
     centres = np.zeros(1, dtype=np.int64)
     nbr = np.array([[1, 2, 3]], dtype=np.int64)
-    k.deviation(points, centres, nbr, 3, 0.17, 0.75, 3.0, np.empty(1))
+    k.deviation(points, centres, nbr, 3, 0.17, np.empty(1))
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))

@@ -16,9 +16,8 @@ over the sample (the first quartile) is the noise floor ν(k). The flattest
 quarter of a cloud is smooth surface in any part or scan, so ν is the
 spread that noise alone gives, not the spread of thin walls, fillets or
 features; a clean CAD part gives 0, and then the paper's values hold
-unchanged. The clustering never uses a σ below
-``noise_sigma_factor · ν(k)``, and the flatness threshold is never below
-``noise_flatness_factor · ν(k)``.
+unchanged. The clustering never uses a σ below ``noise_factor · ν(k)``,
+and the flatness threshold is never below ``noise_factor · ν(k)`` either.
 
 ν(k) is capped at its value at the smallest k of the schedule: noise tilts
 a small neighbourhood's triangles at least as much as a large one's, so

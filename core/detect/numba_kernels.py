@@ -83,9 +83,9 @@ def _select(a, count, kth):
 
 
 @njit
-def _deviation(lines, valid, n, cos, tail_quantile, tail_factor):
-    """core/flatness.flatness_measure of one line set (with a tail_factor of
-    0, line_deviation: the median angle); cos: (n,) work space."""
+def _deviation(lines, valid, n, cos):
+    """core/flatness.line_deviation of one line set (the median angle); cos:
+    (n,) work space."""
     xx = yy = zz = xy = xz = yz = 0.0
     count = 0
     for t in range(n):
@@ -114,17 +114,12 @@ def _deviation(lines, valid, n, cos, tail_quantile, tail_factor):
             cos[c] = min(max(v, 0.0), 1.0)
             c += 1
     mid = _select(cos, count, count - 1 - (count - 1) // 2)
-    median = math.acos(min(max(mid, 0.0), 1.0))
-    if tail_factor <= 0:
-        return median
-    # The selection only reorders cos, so the tail is selected from it too.
-    tail = _select(cos, count, count - 1 - int((count - 1) * tail_quantile))
-    return max(median, math.acos(min(max(tail, 0.0), 1.0)) / tail_factor)
+    return math.acos(min(max(mid, 0.0), 1.0))
 
 
 @njit
-def deviation(points, centres, neighbours, k, min_sine, tail_quantile, tail_factor, out):
-    """out[b] = the flatness measure (radians, flatness.flatness_measure) of
+def deviation(points, centres, neighbours, k, min_sine, out):
+    """out[b] = the flatness measure (radians, flatness.line_deviation) of
     point centres[b]'s lines, over its k nearest ``neighbours[b, :k]``;
     +inf with fewer than 3 valid lines."""
     n = k * (k - 1) // 2
@@ -133,7 +128,7 @@ def deviation(points, centres, neighbours, k, min_sine, tail_quantile, tail_fact
     cos = np.empty(n)
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
-        out[b] = _deviation(lines, valid, n, cos, tail_quantile, tail_factor)
+        out[b] = _deviation(lines, valid, n, cos)
 
 
 @njit
@@ -153,7 +148,7 @@ def deviation_levels(points, centres, neighbours, k_top, ks, min_sine, out):
                 for j in range(i + 1, k_top):
                     masked[t] = valid[t] and j < ks[l]
                     t += 1
-            out[b, l] = _deviation(lines, masked, n, cos, 0.5, 0.0)
+            out[b, l] = _deviation(lines, masked, n, cos)
 
 
 @njit

@@ -10,6 +10,7 @@ measured alternatives", under each parameter's name.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -36,17 +37,6 @@ class Parameters:
     #: since a feature line's own share of a neighbourhood grows that way
     #: (core/detect/adaptive.py).
     candidate_share: float = 0.30
-    #: ... unless the candidates there already form one row of samples: their
-    #: spread across their principal direction (the square root of the middle
-    #: principal variance of the positions of the point and its candidate
-    #: neighbours) is at most this many local sample spacings. Our addition:
-    #: §4.3 refines to thin a band of candidates to "a relatively sparse set
-    #: of points lying on the sharp feature" (§4.2); a single row (spread
-    #: about 0; a band w samples wide gives w/sqrt(12)) is that set already,
-    #: and refining it further with a larger σ only erases weak creases. 0.3
-    #: stops at one row and still thins two rows (spread 0.5), which Table 2's
-    #: noisy cube needs to keep its detections on the edge. 0 turns it off.
-    max_band_width: float = 0.3
     #: Each refinement step raises σ by this factor ("raise σ by 10 %").
     sigma_growth: float = 1.10
     #: ... and lowers k by this many neighbours ("reduce the neighborhood size k by one").
@@ -58,15 +48,6 @@ class Parameters:
     #: The paper gives no number; 30 steps is more than the k bound allows
     #: with the defaults (20 → 8 is 12 steps), so the bound only guards odd settings.
     max_iterations: int = 30
-    #: A candidate that fails its test at a refinement level is removed only
-    #: if it fails at the next this many levels too (0: at once, as in the
-    #: paper's pseudocode). Our addition: on uneven samples the test flips
-    #: between neighbouring levels on true features. 30 is more than the
-    #: schedule holds, so a failure must hold at every remaining level; the
-    #: planes split into two clusters that this would let through are no
-    #: edge by ``edge_min_angle_factor`` (docs/results.md,
-    #: refine_confirm_levels).
-    refine_confirm_levels: int = 30
     #: "The existence of only one or no other feature candidate in the
     #: neighborhood indicates that the candidate is ... an outlier" (§4.3): a
     #: candidate needs at least this many candidate neighbours to stay.
@@ -76,19 +57,6 @@ class Parameters:
     #: Flatness threshold: the lines' RMS angle to their median direction.
     #: "15 %, which corresponds to an angle of about 13°" (15 % of 90° = 13.5°).
     flatness_deg: float = 13.5
-    #: Our addition to the flatness test (core/detect/flatness.py): a point
-    #: is flat only if also this share of its lines lie within
-    #: ``flatness_tail_factor`` times the threshold of their principal
-    #: direction; 0 for the factor turns it off. We take the lines' median
-    #: angle where the paper takes their standard deviation, which a few
-    #: noisy lines inflate; but the median also passes an edge point whose
-    #: neighbours lie mostly on one face, and a second face tilts a quarter
-    #: of the lines far beyond the threshold, which noise almost never does.
-    #: Three quarters and 3 times: the PCEDNet means barely move around them; a
-    #: smaller factor leaves more noisy points to cluster (docs/results.md,
-    #: flatness_tail_quantile).
-    flatness_tail_quantile: float = 0.75
-    flatness_tail_factor: float = 3.0
     #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
     max_clusters: int = 4
     #: "All clusters containing only a few points are discarded" (§3, Analysis).
@@ -103,17 +71,6 @@ class Parameters:
     #: Fig. 3), so a cluster far smaller than the largest face is noise, such
     #: as the smeared lines of a face seen from one sample off it.
     min_cluster_relative: float = 0.3
-    #: ... and on an exact cloud (see ``exact_line_deg``) this share instead.
-    #: Without noise a small cluster is more often a narrow face that few
-    #: neighbours sample (a bead, a chamfer, a strip between two creases).
-    #: 0.25: lower scores higher on ABC but fragments the feature lines, and
-    #: noisy clouds keep 0.3 (docs/results.md, min_cluster_relative_exact).
-    min_cluster_relative_exact: float = 0.25
-    #: A cluster is a face only when its neighbours spread in two directions:
-    #: the second principal variance of their positions at least this share of
-    #: the first. Our addition: it rejects the plane through p and one row of
-    #: the other face, which makes points beside acute edges look like features.
-    min_face_extent: float = 0.05
     #: A face's plane must have the other faces' points on one side: at most
     #: this share of their signed distance on the minority side. Our addition:
     #: a plane that cuts through the wedge is no face of it (see
@@ -125,9 +82,6 @@ class Parameters:
     #: lying on the sharp feature" that §4.2 asks for (requirement 2) when
     #: noise blurs the Gauss map.
     max_edge_distance: float = 0.6
-    #: The faces' planes must fit their neighbours this many times better
-    #: (RMS) than one plane does (see analysis.split_gain); 0 turns it off.
-    min_split_gain: float = 3.0
     #: A point whose Gauss map holds one face only is tested for a second
     #: face among its neighbours further than this many local spacings from
     #: the first face's plane (classify._one_face_split); 0 turns it off.
@@ -165,10 +119,10 @@ class Parameters:
     # ---- noise floor (core/detect/noise.py; our addition, see there for why)
     #: ν(k) is this quantile, over the points, of their lines' median spread.
     noise_quantile: float = 0.25
-    #: σ is never below this multiple of the lines' noise spread ν(k).
-    noise_sigma_factor: float = 2.5
-    #: The flatness threshold is never below this multiple of ν(k).
-    noise_flatness_factor: float = 2.5
+    #: σ and the flatness threshold are never below this multiple of the
+    #: lines' noise spread ν(k). One factor for both: they were two, of equal
+    #: value, until issue 17 (docs/results.md, noise_factor).
+    noise_factor: float = 2.5
     #: Where ν(k) exceeds this (degrees), the points are projected onto the
     #: least-squares planes of their ``denoise_k`` nearest neighbours, again
     #: while it still does (core/detect/noise.py); where it still does then,
@@ -182,18 +136,17 @@ class Parameters:
     #: detections' gaps along a line are filled (core/detect/gap_fill.py): a
     #: point within ``gap_distance`` local spacings of the line of at least
     #: ``gap_support`` detected neighbours, between their ends, and within
-    #: ``gap_reach`` spacings of one of them, is taken too; ``gap_rounds``
-    #: rounds (0: off). Our addition: on a noisy cloud each point's test is
+    #: ``gap_reach`` spacings of one of them, is taken too (a distance of 0
+    #: turns it off). Our addition: on a noisy cloud each point's test is
     #: decided by the noise as much as by the surface, and a line's
     #: detections come out dotted. The reach keeps points midway between two
     #: parallel lines out; the distance is the best of those tried, and the
-    #: support and rounds matter little (docs/results.md, gap_distance).
+    #: support matters little (docs/results.md, gap_distance).
     #: Exact clouds keep their holes: there no sample lies close enough to
     #: the feature (the ABC labels have the same holes).
     gap_distance: float = 0.35
     gap_support: int = 3
     gap_reach: float = 1.5
-    gap_rounds: int = 3
     #: On noisy clouds (those projected, see ``noise_target_deg``)
     #: the rims of sheets thinner than the neighbourhood are found as well
     #: (core/detect/folds.py): the Gauss map holds lines, so a plate's two
@@ -255,13 +208,10 @@ class Parameters:
             raise ValueError(f"max_iterations must be a whole number >= 0, not {self.max_iterations}")
         if not (isinstance(self.max_clusters, int) and self.max_clusters >= 2):
             raise ValueError(f"max_clusters must be a whole number >= 2, not {self.max_clusters}")
-        if not (0.5 <= self.flatness_tail_quantile < 1.0 and 0.0 <= self.flatness_tail_factor < math.inf):
-            raise ValueError("flatness_tail_quantile must be in [0.5, 1) and flatness_tail_factor "
-                             "a finite number >= 0")
         if not (0.0 < self.flatness_deg < 90.0):
             raise ValueError(f"flatness_deg must be in (0, 90), not {self.flatness_deg}")
-        if not (0.0 <= self.min_cluster_relative <= 1.0 and 0.0 <= self.min_cluster_relative_exact <= 1.0):
-            raise ValueError("min_cluster_relative and min_cluster_relative_exact must be in [0, 1]")
+        if not (0.0 <= self.min_cluster_relative <= 1.0):
+            raise ValueError(f"min_cluster_relative must be in [0, 1], not {self.min_cluster_relative}")
         if not (0.0 <= self.min_cluster_share < 0.5):
             raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (0.0 <= self.min_triangle_sine < 1.0):
@@ -278,19 +228,23 @@ class Parameters:
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
         if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0
-                and isinstance(self.gap_support, int) and self.gap_support >= 1
-                and isinstance(self.gap_rounds, int) and self.gap_rounds >= 0):
-            raise ValueError("gap_distance and gap_reach must be >= 0, gap_support a whole "
-                             "number >= 1 and gap_rounds one >= 0")
+                and isinstance(self.gap_support, int) and self.gap_support >= 1):
+            raise ValueError("gap_distance and gap_reach must be >= 0 and gap_support a whole "
+                             "number >= 1")
         if not (isinstance(self.fold_k, int) and (self.fold_k == 0 or 6 <= self.fold_k <= 256)):
             raise ValueError(f"fold_k must be 0 (off) or a whole number from 6 to 256, not {self.fold_k}")
         if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0
                 and self.fold_max_kurtosis >= 0.0):
             raise ValueError("fold_min_offset, fold_min_density_ratio and fold_max_kurtosis must be >= 0")
-        if not (isinstance(self.refine_confirm_levels, int) and self.refine_confirm_levels >= 0):
-            raise ValueError("refine_confirm_levels must be a whole number >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
+        if not (0.0 < self.noise_quantile < 1.0):
+            raise ValueError(f"noise_quantile must be in (0, 1), not {self.noise_quantile}")
+        for field in dataclasses.fields(self):
+            # The rest: counts, shares, factors and lengths, none negative.
+            value = getattr(self, field.name)
+            if isinstance(value, (int, float)) and not value >= 0:
+                raise ValueError(f"{field.name} must be a number >= 0, not {value}")
         return self
 
     def levels(self) -> list[tuple[int, float]]:
