@@ -30,7 +30,8 @@ MARK_EDGE_ITEMS = (
 
 
 class DetectionProperties:
-    """Mixin: the core parameters that users set, with the core's defaults."""
+    """Mixin: the core parameters that users set, with the core's defaults:
+    in its body the ones the panel shows, and from _ADVANCED the rest."""
 
     method: EnumProperty(name="Method", items=METHOD_ITEMS, default=_D.method.upper(),
                          description="How k and σ are chosen")
@@ -40,19 +41,6 @@ class DetectionProperties:
                          subtype="ANGLE", precision=3,
                          description="Clusters of triangle normals further apart than this are "
                                      "separate faces (the start value for Adaptive; paper §5: 0.1 rad)")
-    sigma_max: FloatProperty(name="σ Max", default=_D.sigma_max, min=1e-3, max=1.5707963,
-                             subtype="ANGLE", precision=3,
-                             description="Adaptive: σ grows no further (paper §4.3: 1.2 rad)")
-    k_min: IntProperty(name="k Min", default=_D.k_min, min=3, max=64,
-                       description="Adaptive: k shrinks no further (paper §4.3: 8)")
-    max_iterations: IntProperty(name="Max Iterations", default=_D.max_iterations, min=0, max=200,
-                                description="Adaptive: most refinement steps per point")
-    candidate_share: FloatProperty(name="Candidate Share", default=_D.candidate_share,
-                                   min=0.01, max=1.0, subtype="FACTOR",
-                                   description="Adaptive: refine a candidate while this share of its "
-                                               "neighbours are candidates too (paper §4.3: 30 %)")
-    max_clusters: IntProperty(name="Max Faces", default=_D.max_clusters, min=2, max=8,
-                              description="Most faces that meet at a feature point (paper §3: 4)")
     flatness_deg: FloatProperty(name="Flatness (°)", default=_D.flatness_deg, min=0.5, max=89.0,
                                 description="A point whose triangle normals deviate less than this "
                                             "many degrees is flat (paper §3: about 13°)")
@@ -67,6 +55,17 @@ class DetectionProperties:
 #: keywords, tooltip). Each is a field of Parameters, which says where its
 #: default comes from; what each one changes is in docs/method.md.
 _ADVANCED = (
+    ("sigma_max", "σ Max", dict(min=1e-3, max=1.5707963, subtype="ANGLE", precision=3),
+     "Adaptive: σ grows no further (paper §4.3: 1.2 rad)"),
+    ("k_min", "k Min", dict(min=3, max=64),
+     "Adaptive: k shrinks no further (paper §4.3: 8)"),
+    ("max_iterations", "Max Iterations", dict(min=0, max=200),
+     "Adaptive: most refinement steps per point"),
+    ("candidate_share", "Candidate Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
+     "Adaptive: refine a candidate while this share of its neighbours are candidates too "
+     "(paper §4.3: 30 %)"),
+    ("max_clusters", "Max Faces", dict(min=2, max=8),
+     "Most faces that meet at a feature point (paper §3: 4)"),
     ("sigma_growth", "σ Growth", dict(min=1.0, max=2.0),
      "Adaptive: each refinement step multiplies σ by this (paper §4.3: 1.1)"),
     ("k_step", "k Step", dict(min=0, max=8),
@@ -122,7 +121,6 @@ _ADVANCED = (
 )
 
 
-
 def _add_advanced(cls) -> None:
     """The _ADVANCED properties, as annotations of cls: Blender registers a
     class's annotations, whether written in its body or added here."""
@@ -132,7 +130,12 @@ def _add_advanced(cls) -> None:
         cls.__annotations__[name] = prop(name=label, default=default, description=tip, **keywords)
 
 
+#: The parameters the panel and Detect's redo panel show (issue 17: at most
+#: 6), those written in the mixin's body; the panel's Advanced sub-panel,
+#: closed by default, holds the rest.
+BASIC_PARAMETERS = tuple(DetectionProperties.__annotations__)
 _add_advanced(DetectionProperties)
+ADVANCED_PARAMETERS = tuple(name for name, *_ in _ADVANCED)
 
 
 class DetectionOptions:
@@ -149,10 +152,6 @@ class DetectionOptions:
 PARAMETER_NAMES = tuple(DetectionProperties.__annotations__)
 #: Detect's other properties.
 OPTION_NAMES = tuple(DetectionOptions.__annotations__)
-#: The parameters the panel and Detect's redo panel show (issue 17: at most
-#: 6); the panel's Advanced sub-panel, closed by default, holds the rest.
-BASIC_PARAMETERS = ("method", "k", "sigma", "flatness_deg", "max_dihedral_deg")
-ADVANCED_PARAMETERS = tuple(name for name in PARAMETER_NAMES if name not in BASIC_PARAMETERS)
 #: The parameters only the Adaptive method reads (greyed out for Global).
 ADAPTIVE_ONLY = ("candidate_share", "sigma_growth", "k_step", "sigma_max", "k_min",
                  "max_iterations", "min_candidate_neighbours")
