@@ -34,7 +34,7 @@ def main() -> int:
     addon = sys.modules[install_from_source(RESOURCES)]
     detect = addon.operators.detect
     bpy.ops.wm.read_homefile(use_empty=True)
-    points = cloud(n)
+    points, _ = cloud(n)
     cloud_object(bpy, "Scan", points)
     reports = []
     t0 = time.perf_counter()

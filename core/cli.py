@@ -56,6 +56,22 @@ def _add_parameter_flags(p: argparse.ArgumentParser) -> None:
                                   help=f"({default})")
 
 
+def _add_run_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--threads", type=_thread_count, default=None, metavar="N",
+                   help="threads to use (default: every core); the result is the same for any N")
+
+
+def _thread_count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, not '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, not {value}")
+    return value
+
+
 def _parameters(args) -> Parameters:
     return Parameters(**{field.name: getattr(args, field.name)
                          for field in dataclasses.fields(Parameters)})
@@ -103,13 +119,13 @@ def build_parser() -> argparse.ArgumentParser:
     det = sub.add_parser("detect", help="detect the sharp features of a point file")
     det.add_argument("input", help="points: .xyz .txt .pts .ply .obj .off .npy")
     det.add_argument("--out", required=True, help="result: .txt (0/1 per point), .npy (bool) or .ply")
-    det.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_run_flags(det)
     _add_parameter_flags(det)
 
     ln = sub.add_parser("lines", help="detect the sharp features and chain them into polylines")
     ln.add_argument("input", help="points: .xyz .txt .pts .ply .obj .off .npy")
     ln.add_argument("--out", required=True, help="polylines: .obj of v and l elements")
-    ln.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    _add_run_flags(ln)
     _add_parameter_flags(ln)
     _add_line_flags(ln)
 
@@ -179,7 +195,8 @@ def _detect_input(args, progress, share: float = 1.0):
         return _fail(str(exc))
     try:
         result = detect(points, params,
-                        progress=(lambda f: progress(share * f)) if progress else None)
+                        progress=(lambda f: progress(share * f)) if progress else None,
+                        workers=args.threads)
     except ValueError as exc:
         _end_progress(progress)
         return _fail(f"{args.input}: {exc}")

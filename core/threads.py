@@ -3,7 +3,12 @@
 numpy, scipy and the compiled kernels (core/detect/numba_kernels.py) release
 the GIL in their loops, so threads over blocks of points use every core. Each
 block writes only its own slice of the output, so the results are the same
-whatever the number of threads.
+whatever the number of threads (tests/test_core_robustness.py runs 1, 2 and
+8 threads and compares).
+
+A run's thread count is the ``workers`` argument of core.detect: None
+for every core the process may use (the command line's default), a number
+to leave cores to other work (Blender leaves one to its interface).
 """
 
 from __future__ import annotations
@@ -14,13 +19,25 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Sequence
 
 
-def worker_count() -> int:
-    """Threads for block work: the machine's cores, at most 4."""
-    return max(1, min(4, os.cpu_count() or 1))
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system
+    says, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # macOS and Windows have no affinity call
+        return max(1, os.cpu_count() or 1)
+
+
+def worker_count(requested: int | None = None) -> int:
+    """Threads for a run: ``requested`` when it is a positive number, else
+    every available core."""
+    if requested is None or requested < 1:
+        return available_cores()
+    return int(requested)
 
 
 def for_each_block(work: Callable, blocks: Sequence, workers: int | None = None) -> None:
-    """work(block) for every block, on up to ``workers`` threads (default
+    """work(block) for every block, on up to ``workers`` threads (see
     :func:`worker_count`). The first exception (a Cancelled, or a bug) stops
     new blocks from starting and is raised here."""
     failed = threading.Event()
@@ -34,7 +51,7 @@ def for_each_block(work: Callable, blocks: Sequence, workers: int | None = None)
             failed.set()
             raise
 
-    workers = min(worker_count() if workers is None else workers, len(blocks))
+    workers = min(worker_count(workers), len(blocks))
     if workers > 1:
         with ThreadPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(run, block) for block in blocks]

@@ -1,4 +1,5 @@
-"""The Blender operators over core/: detect, feature lines, clear, display toggle.
+"""The Blender operators over core/: detect, feature lines, clear, display toggle;
+the extension's preferences (threads) and the compiled kernels' cache folder.
 
 The operator classes are in detect, lines and results; the modal machinery
 they share in modal (its worker thread in job); the properties in
@@ -8,7 +9,7 @@ scene_settings; what reads and writes Blender data in blender_data/.
 
 import bpy
 
-from . import detect, lines, modal, results, scene_settings
+from . import detect, kernel_cache, lines, modal, preferences, results, scene_settings
 from .job import JobRegistry
 
 _classes = (*scene_settings.classes, *detect.classes, *lines.classes, *results.classes)
@@ -24,6 +25,8 @@ def _cancel_runs(*_args):
 
 
 def register():
+    kernel_cache.register()
+    preferences.register()
     for cls in _classes:
         bpy.utils.register_class(cls)
     scene_settings.register()
@@ -39,3 +42,5 @@ def unregister():
     scene_settings.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
+    preferences.unregister()
+    kernel_cache.unregister()

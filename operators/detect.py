@@ -31,20 +31,23 @@ from .detection_settings import (
 from .failures import Failure, poll_allows
 from .job import DetectionJob
 from .modal import BatchRun, ModalOperator, ModalRun, running_refusal
+from .preferences import run_threads
 from .runtime import CoreUnavailable, load_detector
 from .scene_settings import copy_unset
 
 
-def _detect_with_spacing(detect, typical_spacing):
+def _detect_with_spacing(detect, typical_spacing, workers):
     def run(points, params, progress=None, cancel=None):
-        result = detect(points, params, progress=progress, cancel=cancel)
-        return result, typical_spacing(points)
+        result = detect(points, params, progress=progress, cancel=cancel, workers=workers)
+        return result, typical_spacing(points, workers=workers)
     return run
 
 
 class Prepared:
     """A run's input, read and checked on the main thread: the world
-    positions, and the fingerprint of the local ones they came from."""
+    positions, the fingerprint of the local ones they came from, and the
+    threads to run on (the preference, read here since the worker may not
+    touch bpy)."""
 
     def __init__(self, obj, points, params, options, fingerprint):
         self.obj_name = obj.name
@@ -52,6 +55,7 @@ class Prepared:
         self.params = params
         self.options = options
         self.fingerprint = fingerprint
+        self.workers = run_threads()
 
 
 def targets(context) -> list:
@@ -163,7 +167,7 @@ def detection_run(prepared: Prepared, report) -> ModalRun:
     worker runs the detector and whose end calls :func:`finish`."""
     detect, cancelled, typical_spacing = load_detector()
     job = DetectionJob(prepared.points, prepared.params,
-                       _detect_with_spacing(detect, typical_spacing), cancelled)
+                       _detect_with_spacing(detect, typical_spacing, prepared.workers), cancelled)
     return ModalRun(prepared, report, job,
                     lambda context, job_result: finish(context, prepared, *job_result, report))
 
@@ -208,8 +212,8 @@ class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionOptions, Detection
         written = 0
         for prepared in ready:
             try:
-                result = detect(prepared.points, prepared.params)
-                spacing = typical_spacing(prepared.points)
+                result = detect(prepared.points, prepared.params, workers=prepared.workers)
+                spacing = typical_spacing(prepared.points, workers=prepared.workers)
             except Exception as exc:  # one line for the user, a bug's traceback to the console
                 Failure(exc).report(self.report, f"Sharp Features on '{prepared.obj_name}'")
                 continue

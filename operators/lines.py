@@ -93,20 +93,21 @@ def prepare_lines(context, props):
 def run_lines(points, work, progress=None, cancel=None):
     """The worker's job (no bpy): detect when needed, then chain the lines.
 
-    work: (detection Parameters, LinesInput). Returns (DetectionResult or
-    None when the stored results were used, spacing, FeatureLines).
+    work: (detection Parameters, LinesInput, threads). Returns
+    (DetectionResult or None when the stored results were used, spacing,
+    FeatureLines).
     """
-    params, lines_input = work
+    params, lines_input, workers = work
     detect_fn, _, typical_spacing = load_detector()
     feature_lines, _ = load_lines()
     result = None
     if lines_input.stored is None:
-        result = detect_fn(points, params, cancel=cancel,
+        result = detect_fn(points, params, cancel=cancel, workers=workers,
                            progress=(lambda f: progress(0.9 * f)) if progress else None)
         is_feature, kind, spacing = result.is_feature, result.kind, None
     else:
         is_feature, kind, spacing = lines_input.stored
-    spacing = spacing or typical_spacing(points)
+    spacing = spacing or typical_spacing(points, workers=workers)
     lines = feature_lines(points, is_feature, kind, lines_input.line_params, spacing=spacing,
                           cancel=cancel,
                           progress=(lambda f: progress(0.9 + 0.1 * f)) if progress else None)
@@ -156,7 +157,8 @@ def modal_run(prepared, lines_input, report) -> ModalRun:
     """The interactive path: a ModalRun (not started) whose worker runs
     :func:`run_lines` and whose end calls :func:`finish_lines`."""
     _, cancelled, _ = load_detector()
-    job = DetectionJob(prepared.points, (prepared.params, lines_input), run_lines, cancelled,
+    job = DetectionJob(prepared.points, (prepared.params, lines_input, prepared.workers),
+                       run_lines, cancelled,
                        label="Feature lines")
     return ModalRun(prepared, report, job,
                     lambda context, job_result: finish_lines(context, prepared, lines_input,
@@ -184,7 +186,8 @@ class OBJECT_OT_sharp_features_to_curves(ModalOperator, LineProperties, bpy.type
             return {"CANCELLED"}
         prepared, lines_input = ready
         try:
-            job_result = run_lines(prepared.points, (prepared.params, lines_input))
+            job_result = run_lines(prepared.points,
+                                   (prepared.params, lines_input, prepared.workers))
         except Exception as exc:  # one line for the user, a bug's traceback to the console
             Failure(exc).report(self.report, "Sharp Features")
             return {"CANCELLED"}

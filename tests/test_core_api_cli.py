@@ -201,3 +201,21 @@ def test_cli_sets_every_parameter_by_its_own_name(tmp_path, cube):
     proc = _run("detect", str(src), "--out", str(tmp_path / "o.txt"), "--noise-factor", "-1")
     assert proc.returncode == 2 and "noise_factor" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_cli_threads_flag_gives_the_same_result_and_refuses_a_bad_count(tmp_path, cube):
+    points, _ = cube
+    src = tmp_path / "c.xyz"
+    write_points(str(src), points)
+    outs = []
+    for threads in ("1", "3"):
+        out = tmp_path / f"t{threads}.txt"
+        proc = _run("detect", str(src), "--out", str(out), "--threads", threads)
+        assert proc.returncode == 0, proc.stderr
+        outs.append(out.read_text())
+    assert outs[0] == outs[1] and "1" in outs[0]
+    for bad in ("0", "two"):
+        proc = _run("detect", str(src), "--out", str(tmp_path / "bad.txt"), "--threads", bad)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and "--threads" in lines[0], proc.stderr
+        assert not (tmp_path / "bad.txt").exists()

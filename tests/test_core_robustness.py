@@ -10,7 +10,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from core import Parameters, detect
-from core.detect import classify
 from core.evaluation import shapes
 from core.formats.points import write_points
 from core.memory import check_fits, estimated_bytes
@@ -62,13 +61,15 @@ def test_permuting_the_points_permutes_the_results(cube):
     assert (moved.is_feature != base.is_feature[perm]).mean() <= 0.005
 
 
-def test_identical_output_run_after_run_and_whatever_the_thread_count(monkeypatch):
-    points = shapes.jitter(shapes.cube_with_hole(spacing=0.3)[0], 0.8, seed=4)
+@pytest.mark.parametrize("noise, spacing", [(0.8, 0.3), (4.0, 0.45)])
+def test_identical_output_run_after_run_and_whatever_the_thread_count(noise, spacing):
+    # 4 % takes the noisy path: projection, stride, gap fill and folds.
+    points = shapes.jitter(shapes.cube_with_hole(spacing=spacing)[0], noise, seed=4)
     runs = []
-    for threads in (1, 2, 3, 1):
-        monkeypatch.setattr(classify, "worker_count", lambda t=threads: t)
-        r = detect(points)
-        runs.append((r.is_feature, r.kind, r.angle))
+    for threads in (1, 2, 8, None, 1):
+        r = detect(points, workers=threads)
+        runs.append((r.is_feature, r.kind, r.angle, r.k, r.sigma))
+    assert runs[0][0].any()
     for other in runs[1:]:
         for a, b in zip(runs[0], other, strict=True):
             assert np.array_equal(a, b)

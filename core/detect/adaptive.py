@@ -29,12 +29,14 @@ from .parameters import Parameters
 class LevelCache:
     """Each point's test result at each level of the (k, σ) schedule, computed on demand.
 
-    ``levels`` are the (k, σ) actually used, σ raised to the noise floor.
+    ``levels`` are the (k, σ) actually used, σ raised to the noise floor;
+    ``workers`` the threads of the tests (core/threads.worker_count).
     """
 
-    def __init__(self, points, neighbours, spacing, levels, params: Parameters, progress: Progress):
+    def __init__(self, points, neighbours, spacing, levels, params: Parameters, progress: Progress,
+                 workers: int | None = None):
         self.points, self.neighbours, self.spacing = points, neighbours, spacing
-        self.params, self.progress = params, progress
+        self.params, self.progress, self.workers = params, progress, workers
         self.levels = levels
         n, L = len(points), len(self.levels)
         self.known = np.zeros((L, n), dtype=bool)
@@ -53,7 +55,8 @@ class LevelCache:
         if todo.size:
             k, sigma = self.levels[level]
             self.store(level, todo, classify_points(self.points, self.neighbours, self.spacing, todo,
-                                                k, sigma, self.params, self.progress))
+                                                k, sigma, self.params, self.progress,
+                                                workers=self.workers))
 
 
 def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..progress import Progress
-from ..threads import for_each_block, worker_count
+from ..threads import for_each_block
 from . import kernels
 from .analysis import (
     KIND_CORNER,
@@ -56,13 +56,16 @@ def block_size(k: int) -> int:
 
 def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                 which: np.ndarray, k: int, sigma: float, params: Parameters,
-                progress: Progress, flatness: float | None = None) -> Classification:
+                progress: Progress, flatness: float | None = None,
+                workers: int | None = None) -> Classification:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
     points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
     spacing (N,) the local sample spacing. With ``flatness`` (a threshold in
     radians) the flatness test runs first, and flat points are no feature
-    without being clustered (the first pass of §3 and §4.3).
+    without being clustered (the first pass of §3 and §4.3). workers: threads
+    (core/threads.worker_count); the blocks write their own slices, so the
+    result does not depend on it.
     """
     m = len(which)
     feat = np.zeros(m, dtype=bool)
@@ -78,7 +81,7 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
         _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
                     flatness, out)
 
-    for_each_block(run, blocks, worker_count())  # a name tests may patch
+    for_each_block(run, blocks, workers)
     kind[~feat] = KIND_NONE
     return out
 

@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 
 from ..memory import check_fits
 from ..progress import Cancelled, Progress
+from ..threads import worker_count
 from . import kernels
 from .adaptive import LevelCache, refine
 from .analysis import KIND_CORNER, KIND_EDGE
@@ -124,7 +125,8 @@ def _may_repeat(p: np.ndarray) -> bool:
     return bool((bits[order[same]] == bits[order[same + 1]]).all(axis=1).any())
 
 
-def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress):
+def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress,
+                  workers: int):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes while the noise
     floor is above the target), their k neighbours (strided where it still
@@ -136,7 +138,8 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
 
     def measured(frame, neighbours) -> float:
         floors = noise_floor(frame, neighbours, sorted({params.k, k_small}),
-                             params.min_triangle_sine, params.noise_quantile, tick=prog.tick)
+                             params.min_triangle_sine, params.noise_quantile, tick=prog.tick,
+                             workers=workers)
         return capped(floors)[params.k]
 
     def capped(floors: dict) -> dict:
@@ -151,18 +154,22 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     while nu > target and projected < DENOISE_ROUNDS:
         # Noise above the target hides the faces from the triangles' normals:
         # projecting onto the local planes removes it across the surface.
-        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick)
+        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
+                                        workers=workers)
         tree = prog.call(cKDTree, frame)
-        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
         nu = measured(frame, neighbours)
         projected += 1
     plain = neighbours
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
-                              params.noise_quantile, target, tick=prog.tick, known={1: nu})
+                              params.noise_quantile, target, tick=prog.tick, known={1: nu},
+                              workers=workers)
     if stride > 1:
-        neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride, tick=prog.tick)
+        neighbours = strided_neighbours(tree, frame, np.arange(n), params.k, stride,
+                                        tick=prog.tick, workers=workers)
     floor = noise_floor(frame, neighbours, [k for k, _ in nominal],
-                        params.min_triangle_sine, params.noise_quantile, tick=prog.tick)
+                        params.min_triangle_sine, params.noise_quantile, tick=prog.tick,
+                        workers=workers)
     return frame, neighbours, capped(floor), plain, projected > 0
 
 
@@ -188,13 +195,16 @@ def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarra
 
 def detect(points, params: Parameters = Parameters(),
            progress: Optional[Callable[[float], None]] = None,
-           cancel: Optional[Callable[[], bool]] = None) -> DetectionResult:
+           cancel: Optional[Callable[[], bool]] = None,
+           workers: Optional[int] = None) -> DetectionResult:
     """Find the sharp feature points of a cloud.
 
     points: (N, 3) array of coordinates, any unit. params: see Parameters.
     progress: called with the fraction done, in [0, 1], at most every 0.05 s.
     cancel: polled at least every 0.2 s of work; when it returns True the run
     raises :class:`Cancelled` and returns nothing.
+    workers: threads to use, None for every core the process may use
+    (core/threads.worker_count); the result is the same for any count.
     Raises ValueError (one line) for bad input: wrong shape, non-finite
     coordinates, fewer than k+1 points, bad parameters.
     """
@@ -205,6 +215,7 @@ def detect(points, params: Parameters = Parameters(),
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
                          f"{params.k + 1}")
     prog = Progress(progress, cancel)
+    workers = worker_count(workers)
     threading.Thread(target=kernels.load, name="sharp-features-kernels", daemon=True).start()
     # The stages' shares of the progress bar follow their measured shares of
     # the time (bench/speed.py clouds, 100k to 1M points): the set-up (kNN,
@@ -219,13 +230,13 @@ def detect(points, params: Parameters = Parameters(),
     check_fits(n, params.k)
     frame = normalised_frame(p)
     tree = prog.call(cKDTree, frame)
-    neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick)
+    neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
     prog.stage(0.22, 0.27)
     spacing = local_spacing(frame, neighbours, tick=prog.tick)
     prog.stage(0.27, 0.3)
     exact = exact_share(frame, neighbours, params.k, params.min_triangle_sine,
                         np.radians(params.exact_line_deg), params.exact_line_share,
-                        tick=prog.tick) >= params.exact_cloud_share
+                        tick=prog.tick, workers=workers) >= params.exact_cloud_share
     nominal = params.levels()
     projected = False
     plain = neighbours
@@ -235,14 +246,15 @@ def detect(points, params: Parameters = Parameters(),
     else:
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
-                                                                   nominal, params, prog)
+                                                                   nominal, params, prog,
+                                                                   workers)
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     flatness = max(np.radians(params.flatness_deg), params.noise_factor * floor[params.k])
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
-    cache = LevelCache(frame, neighbours, spacing, levels, params, prog)
+    cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers)
     everyone = np.arange(n)
     first = classify_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
-                        params, prog, flatness=flatness)
+                            params, prog, flatness=flatness, workers=workers)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -275,7 +287,7 @@ def detect(points, params: Parameters = Parameters(),
         # sheets together, which is what the test looks for.
         folds = fold_points(raw, tree, fold_k, params.fold_min_offset,
                             params.fold_min_density_ratio, params.fold_max_kurtosis,
-                            tick=prog.tick) & ~features
+                            tick=prog.tick, workers=workers) & ~features
         features = features | folds
     prog.finish()
 

@@ -58,6 +58,8 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..threads import for_each_block
+
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
 #: Points per block: bounds the (block, k, 3) arrays and the time between ticks.
@@ -93,14 +95,16 @@ def _plane_moments(points: np.ndarray, nb: np.ndarray):
 
 def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
                 min_density_ratio: float, max_kurtosis: float,
-                tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
+                tick: Optional[Callable[[float], None]] = None,
+                workers: Optional[int] = None) -> np.ndarray:
     """(N,) bool: the points on the rim of a two-sheeted surface.
 
     points (N, 3), any unit (all measures are scale-free); tree: their
     kd-tree; k: neighbours per point; min_offset: the one-sidedness needed
     (in-plane centroid offset over RMS radius); min_density_ratio and
     max_kurtosis: the two-sheet tests, on the medians over the point's
-    neighbours. tick: called with the fraction done between blocks.
+    neighbours. tick: called with the fraction done between blocks;
+    workers: threads (core/threads.worker_count).
     """
     n = len(points)
     out = np.zeros(n, dtype=bool)
@@ -110,15 +114,19 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     ratio = np.empty(n)
     kurtosis = np.empty(n)
     neighbours = np.empty((n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
-    for start in range(0, n, BLOCK):
+
+    def measure(start):
+        # A block a thread: its query on one core, since the blocks run side by side.
         if tick is not None:
             tick(0.8 * start / n)
         stop = min(start + BLOCK, n)
-        _, nb = tree.query(points[start:stop], k=k + 1, workers=-1)
+        _, nb = tree.query(points[start:stop], k=k + 1, workers=1)
         # The tree returns the point itself first, except among exact copies,
         # which the detector has removed before.
         neighbours[start:stop] = nb
         offset[start:stop], ratio[start:stop], kurtosis[start:stop] = _plane_moments(points, nb)
+
+    for_each_block(measure, range(0, n, BLOCK), workers)
     candidates = np.flatnonzero(offset >= min_offset)
     for start in range(0, candidates.size, BLOCK):
         if tick is not None:

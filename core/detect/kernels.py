@@ -9,6 +9,12 @@ run. Both give the same results; tests compare them on random and real
 neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 
+numba compiles the kernels on a machine's first run (measured in
+docs/results.md, Speed) and caches the machine code, by default beside this
+module. ``SHARP_FEATURES_KERNEL_CACHE`` names another folder: Blender's
+extension sets it to its user folder (operators/preferences.py), since its
+own folder is replaced at every upgrade and may be read-only.
+
 Why compiled: both stages are a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
 whole-array passes per block (one per merge round of the clustering), and on
@@ -29,15 +35,35 @@ from functools import lru_cache
 from ..progress import call_polling
 
 ENV = "SHARP_FEATURES_KERNELS"
+CACHE_ENV = "SHARP_FEATURES_KERNEL_CACHE"
 
 
 @lru_cache(maxsize=1)
 def _compiled():
     try:
-        from . import numba_kernels
+        numba_kernels = _import_kernels(os.environ.get(CACHE_ENV, "").strip())
         _try_each(numba_kernels)
     except Exception:  # no numba, numba refusing this numpy, or a failed compile
         return None
+    return numba_kernels
+
+
+def _import_kernels(cache_dir: str):
+    """core/detect/numba_kernels.py, imported with numba's cache in
+    ``cache_dir`` when one is given. numba picks a function's cache folder
+    when the function is decorated, from ``numba.config.CACHE_DIR``, so it
+    is set for the import alone and then given back: other users of numba
+    in the same process (other add-ons) keep theirs."""
+    if not cache_dir:
+        from . import numba_kernels
+        return numba_kernels
+    import numba
+    before = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = cache_dir
+    try:
+        from . import numba_kernels
+    finally:
+        numba.config.CACHE_DIR = before
     return numba_kernels
 
 

@@ -12,6 +12,8 @@ from typing import Callable, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..threads import worker_count
+
 
 def normalised_frame(points: np.ndarray) -> np.ndarray:
     """Points moved to their centroid and scaled to unit RMS radius, float64.
@@ -38,18 +40,20 @@ QUERY_RANKS = QUERY_CHUNK * 21
 def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
                    tick: Optional[Callable[[float], None]],
                    finish: Optional[Callable[[np.ndarray, int, int], np.ndarray]] = None,
-                   out_width: Optional[int] = None) -> np.ndarray:
+                   out_width: Optional[int] = None, workers: Optional[int] = None) -> np.ndarray:
     """The tree's neighbours of ``query`` (M, width), in chunks with a tick
-    between them; ``finish(idx, start, stop)`` turns each chunk's rows into
-    the (stop − start, out_width) rows kept."""
+    between them, on ``workers`` threads (core/threads.worker_count);
+    ``finish(idx, start, stop)`` turns each chunk's rows into the
+    (stop − start, out_width) rows kept."""
     out = np.empty((len(query), out_width or width), dtype=np.int64)
+    threads = worker_count(workers)
     deepest = int(np.max(k))
     chunk = max(256, min(QUERY_CHUNK, QUERY_RANKS // deepest))
     for start in range(0, len(query), chunk):
         if tick is not None:
             tick(start / len(query))
         stop = min(start + chunk, len(query))
-        _, idx = tree.query(query[start:stop], k=k, workers=-1)
+        _, idx = tree.query(query[start:stop], k=k, workers=threads)
         idx = np.asarray(idx).reshape(stop - start, width)
         out[start:stop] = idx if finish is None else finish(idx, start, stop)
     return out
@@ -69,19 +73,22 @@ def _drop_self(idx: np.ndarray, start: int, stop: int) -> np.ndarray:
 
 
 def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
-                       tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
+                       tick: Optional[Callable[[float], None]] = None,
+                       workers: Optional[int] = None) -> np.ndarray:
     """(N, k) int64 indices of each point's k nearest other points, nearest first.
 
     The point itself is never among its neighbours, even where duplicates make
     the tree return a copy first. ``tick`` is called with the fraction done.
     """
     tree = cKDTree(points) if tree is None else tree
-    return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k)
+    return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k,
+                          workers=workers)
 
 
 def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray,
                        k: int, stride: int,
-                       tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
+                       tick: Optional[Callable[[float], None]] = None,
+                       workers: Optional[int] = None) -> np.ndarray:
     """(M, k) every ``stride``-th of the k·stride nearest neighbours of the
     points ``query`` (whose own indices are ``query_index``), nearest first.
 
@@ -90,7 +97,7 @@ def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray
     normals that much less (see core/detect/noise.py). stride 1 is the plain kNN.
     """
     ranks = [1 + stride * j for j in range(1, k + 1)]      # rank 1 is the point itself
-    idx = _chunked_query(tree, query, ranks, k, tick)
+    idx = _chunked_query(tree, query, ranks, k, tick, workers=workers)
     # With duplicates the point itself can sit at a later rank; any later
     # entry then stands in for it (a copy or a near point, harmless either way).
     is_self = idx == query_index[:, None]
@@ -130,7 +137,8 @@ def local_spacing(points: np.ndarray, neighbours: np.ndarray, ring: int = 12,
     return out
 
 
-def typical_spacing(points: np.ndarray, ring: int = 12, sample: int = 20000) -> float:
+def typical_spacing(points: np.ndarray, ring: int = 12, sample: int = 20000,
+                    workers: Optional[int] = None) -> float:
     """The cloud's median sample spacing (as in :func:`local_spacing`), in
     the unit of ``points``, from at most ``sample`` evenly strided points.
     0.0 for fewer than ``ring + 1`` points. Used to size display and lines.
@@ -139,5 +147,5 @@ def typical_spacing(points: np.ndarray, ring: int = 12, sample: int = 20000) -> 
     if len(p) <= ring:
         return 0.0
     probe = p[:: max(1, len(p) // sample)]
-    d, _ = cKDTree(p).query(probe, k=ring + 1, workers=-1)
+    d, _ = cKDTree(p).query(probe, k=ring + 1, workers=worker_count(workers))
     return float(np.median(d[:, ring]) * np.sqrt(np.pi / ring))

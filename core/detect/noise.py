@@ -63,12 +63,13 @@ def noise_sample(n: int) -> np.ndarray:
 
 def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
                 min_sine: float, quantile: float, sample: np.ndarray | None = None,
-                tick=None) -> dict[int, float]:
+                tick=None, workers: int | None = None) -> dict[int, float]:
     """ν(k) in radians for each k in ``ks``: the ``quantile`` over a sample of
     points of the median angle of their lines to the principal axis.
 
     neighbours: (N, >= max ks) for the whole cloud, or (len(sample), ...) rows
-    for the sample alone when ``sample`` is given.
+    for the sample alone when ``sample`` is given. workers: threads
+    (core/threads.worker_count).
     """
     if sample is None:
         sample = noise_sample(len(points))
@@ -95,7 +96,7 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
                                       np.ascontiguousarray(rows[start:stop, :top], dtype=np.int64),
                                       top, ks, float(min_sine), levels[start:stop])
 
-        for_each_block(measure, range(0, len(sample), NOISE_CHUNK))
+        for_each_block(measure, range(0, len(sample), NOISE_CHUNK), workers)
         deviations = [levels[:, i] for i in range(len(order))]
     else:
         lines, valid = triangle_lines(points, sample, rows, top, min_sine)
@@ -113,7 +114,8 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
 
 
 def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: float,
-                max_angle: float, line_share: float, tick=None) -> float:
+                max_angle: float, line_share: float, tick=None,
+                workers: int | None = None) -> float:
     """The share of the noise sample whose lines are exact: at least
     ``line_share`` of a point's valid lines have another of its lines within
     ``max_angle`` radians. Triangles of samples that lie exactly in one plane
@@ -127,10 +129,18 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
     compiled = kernels.load(tick)
     if compiled is not None:
         share = np.empty(len(sample))
-        compiled.repeated_share(np.ascontiguousarray(points, dtype=np.float64),
-                                np.ascontiguousarray(sample, dtype=np.int64),
-                                np.ascontiguousarray(neighbours[sample, :k], dtype=np.int64), k,
-                                float(min_sine), float(limit), share)
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+
+        def measure(start):
+            if tick is not None:
+                tick()
+            rows = sample[start:start + NOISE_CHUNK]
+            compiled.repeated_share(pts, np.ascontiguousarray(rows, dtype=np.int64),
+                                    np.ascontiguousarray(neighbours[rows, :k], dtype=np.int64), k,
+                                    float(min_sine), float(limit),
+                                    share[start:start + NOISE_CHUNK])
+
+        for_each_block(measure, range(0, len(sample), NOISE_CHUNK), workers)
         return float((share >= line_share).mean()) if len(sample) else 0.0
     exact = 0
     for start in range(0, len(sample), 100):
@@ -149,7 +159,8 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
 
 def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
                   quantile: float, target: float, tick=None,
-                  known: dict[int, float] | None = None) -> tuple[int, float]:
+                  known: dict[int, float] | None = None,
+                  workers: int | None = None) -> tuple[int, float]:
     """The smallest neighbourhood stride whose noise floor ν(k) is at most
     ``target`` radians (or the quietest one tried), and that floor.
     known: ν(k) already measured for some strides on these points (stride 1
@@ -170,8 +181,9 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
         if known is not None and stride in known:
             nu = known[stride]
         else:
-            rows = strided_neighbours(tree, points[sample], sample, k, stride)
-            nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample, tick=tick)[k]
+            rows = strided_neighbours(tree, points[sample], sample, k, stride, workers=workers)
+            nu = noise_floor(points, rows, [k], min_sine, quantile, sample=sample, tick=tick,
+                             workers=workers)[k]
         if nu < best[1]:
             best = (stride, nu)
         if nu <= target:
@@ -180,7 +192,7 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
 
 
 def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
-                            tick=None) -> np.ndarray:
+                            tick=None, workers: int | None = None) -> np.ndarray:
     """(N, 3) each point moved onto the least-squares plane of its k nearest
     neighbours (itself included): one step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
@@ -194,11 +206,14 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     n = len(points)
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
-    for start in range(0, n, step):
+
+    def project(start):
+        # A block a thread, its query on one core: the fit's numpy passes
+        # are single-threaded, so the blocks run side by side instead.
         if tick is not None:
             tick()
         stop = min(start + step, n)
-        _, idx = tree.query(points[start:stop], k=k, workers=-1)
+        _, idx = tree.query(points[start:stop], k=k, workers=1)
         nb = points[idx]                                                 # (b, k, 3)
         centre = nb.mean(axis=1)
         d = nb - centre[:, None, :]
@@ -206,4 +221,6 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         normal = vec[:, :, 0]
         p = points[start:stop]
         out[start:stop] = p - np.einsum("bd,bd->b", p - centre, normal)[:, None] * normal
+
+    for_each_block(project, range(0, n, step), workers)
     return out

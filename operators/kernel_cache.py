@@ -1,0 +1,50 @@
+"""Where the compiled kernels are kept, and their loading at start-up.
+
+numba compiles core/detect/numba_kernels.py on a machine's first run (some
+seconds: docs/results.md, Speed) and caches the machine code. Its default
+place, beside the module, is the extension's own folder, which Blender
+replaces at every upgrade of the extension and which may not be writable at
+all (a system repository, ``BLENDER_SYSTEM_EXTENSIONS``); then every session
+would compile again. The extension's user folder
+(``bpy.utils.extension_path_user``) is writable and kept for data like this,
+so the cache goes there (core/detect/kernels.py, ``SHARP_FEATURES_KERNEL_CACHE``).
+
+At register the kernels are loaded on a daemon thread, so that the compile
+of a first session (or the cache read of a later one) is done before the
+first click rather than in it.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import bpy
+
+from ..core.detect import kernels
+
+#: The extension's own package: this module's parent's parent.
+PACKAGE = __package__.rpartition(".")[0]
+
+
+def kernel_cache_folder() -> str | None:
+    """The kernels' folder in the extension's user folder, made if missing;
+    None where Blender gives none (the add-on run from outside an extension
+    repository) or it cannot be made."""
+    try:
+        return bpy.utils.extension_path_user(PACKAGE, path="kernels", create=True) or None
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def register():
+    folder = kernel_cache_folder()
+    if folder:
+        # Read when the kernels load, once per session, before numba decides
+        # where its cache goes.
+        os.environ[kernels.CACHE_ENV] = folder
+    threading.Thread(target=kernels.load, name="sharp-features-kernels", daemon=True).start()
+
+
+def unregister():
+    os.environ.pop(kernels.CACHE_ENV, None)  # our own variable: no other code sets it
