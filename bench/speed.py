@@ -19,7 +19,8 @@ Each row writes its cloud once as ASCII ``.xyz`` and times two whole
 processes that read it: ``python -m core detect`` (imports, kernels from
 their cache, reading, detection, writing) and bench/pca_surface_variation.py
 (k = 16, scipy cKDTree on every core), so that the ratio does not depend on
-the machine. Peak memory is each process's own max RSS. Before the rows,
+the machine; ``--repeat N`` keeps the fastest of N runs of each. Peak memory
+is each process's own high-water mark (bench/child_peak.py). Before the rows,
 the kernels are compiled into a fresh cache folder, and that first run's
 extra time is printed: what a user's first session pays once.
 
@@ -64,32 +65,34 @@ def cloud(n: int, noise: str = "light") -> tuple[np.ndarray, float]:
     return points + rng.uniform(-amplitude, amplitude, size=points.shape), amplitude / spacing
 
 
-def whole_process(args: list[str], env: dict | None = None) -> tuple[float, float]:
-    """(wall seconds, peak MiB) of one child process, which must succeed."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    _, status, usage = os.wait4(proc.pid, 0)
-    seconds = time.perf_counter() - t0
-    out, err = proc.stdout.read(), proc.stderr.read()
-    proc.stdout.close()
-    proc.stderr.close()
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(args)} failed:\n{(out + err).decode()[-2000:]}")
-    return seconds, usage.ru_maxrss / 1024  # KiB -> MiB (Linux)
+def whole_process(args: list[str], env: dict | None = None, repeat: int = 1) -> tuple[float, float]:
+    """(wall seconds, peak MiB) of a child process, python ``args`` run
+    through bench/child_peak.py, which must succeed: the fastest of
+    ``repeat`` runs (a shared machine's other load only ever adds time)."""
+    best, peak = float("inf"), 0.0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, os.path.join(REPO, "bench", "child_peak.py"), *args],
+                              capture_output=True, text=True, env=env)
+        seconds = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(f"{' '.join(args)} failed:\n{(proc.stdout + proc.stderr)[-2000:]}")
+        kib = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("PEAK_KIB ")]
+        best, peak = min(best, seconds), max(peak, kib[-1] / 1024 if kib else 0.0)
+    return best, peak
 
 
-def ours(path: str, out: str, method: str, threads: int | None, env: dict) -> tuple[float, float]:
-    args = [sys.executable, "-m", "core", "detect", path, "--out", out, "--quiet",
-            "--method", method]
+def ours(path: str, out: str, method: str, threads: int | None, env: dict,
+         repeat: int = 1) -> tuple[float, float]:
+    args = ["-m", "core", "detect", path, "--out", out, "--quiet", "--method", method]
     if threads:
         args += ["--threads", str(threads)]
-    return whole_process(args, env)
+    return whole_process(args, env, repeat)
 
 
-def pca(path: str, out: str, env: dict) -> tuple[float, float]:
-    return whole_process([sys.executable, os.path.join(REPO, "bench", "pca_surface_variation.py"),
-                          path, "--out", out], env)
+def pca(path: str, out: str, env: dict, repeat: int = 1) -> tuple[float, float]:
+    return whole_process([os.path.join(REPO, "bench", "pca_surface_variation.py"), path,
+                          "--out", out], env, repeat)
 
 
 def write_cloud(tmp: str, n: int, noise: str) -> tuple[str, int, float]:
@@ -147,6 +150,8 @@ def main(argv=None) -> int:
     parser.add_argument("--method", default="adaptive", choices=("adaptive", "global"))
     parser.add_argument("--threads", type=int, default=None, help="the detector's threads "
                         "(default: every core)")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="time each process this many times and keep the fastest")
     parser.add_argument("--scaling", type=int, default=0, metavar="N",
                         help="time 1, 2 and every thread on the scanner cloud of N points")
     parser.add_argument("--agreement-up-to", type=int, default=0, metavar="N",
@@ -178,8 +183,8 @@ def main(argv=None) -> int:
             for n in sizes:
                 path, count, amplitude = write_cloud(tmp, n, noise)
                 t_ours, m_ours = ours(path, os.path.join(tmp, "ours.npy"), args.method,
-                                      args.threads, env)
-                t_pca, m_pca = pca(path, os.path.join(tmp, "pca.npy"), env)
+                                      args.threads, env, args.repeat)
+                t_pca, m_pca = pca(path, os.path.join(tmp, "pca.npy"), env, args.repeat)
                 print(f"| {noise} | {count:,} | {amplitude:.2f} | {t_ours:.2f} | {t_pca:.2f} | "
                       f"{t_ours / t_pca:.1f}× | {m_ours:,.0f} | {m_pca:,.0f} |", flush=True)
                 os.remove(path)
@@ -189,7 +194,7 @@ def main(argv=None) -> int:
             base, flags = None, None
             for threads in sorted({1, 2, available_cores()}):
                 out = os.path.join(tmp, f"threads-{threads}.npy")
-                seconds, _ = ours(path, out, args.method, threads, env)
+                seconds, _ = ours(path, out, args.method, threads, env, args.repeat)
                 base = base or seconds
                 same = flags is None or np.array_equal(flags, np.load(out))
                 flags = np.load(out) if flags is None else flags

@@ -9,6 +9,7 @@ cites the paper for each.
 
 from __future__ import annotations
 
+import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from ..core.detect.parameters import Parameters
@@ -81,9 +82,8 @@ _ADVANCED = (
     ("max_edge_distance", "Max Edge Distance", dict(min=0.0, max=10.0),
      "A feature point lies within this many sample spacings of the line where its faces meet"),
     ("one_face_residual", "One-Face Residual", dict(min=0.0, max=1.0),
-     "Look for a second face beyond this many spacings of a lone face's plane (0: off)"),
-    ("one_face_noise_factor", "One-Face Noise Factor", dict(min=0.0, max=10.0),
-     "... plus this many times the lone face's RMS noise"),
+     "Look for a second face beyond this many spacings of a lone face's plane, plus Noise "
+     "Factor times its RMS noise (0: off)"),
     ("corner_min_angle_factor", "Corner Angle Factor", dict(min=0.0, max=10.0),
      "A corner's three faces differ pairwise by more than this many times σ"),
     ("edge_min_angle_factor", "Edge Angle Factor", dict(min=0.0, max=10.0),
@@ -91,15 +91,15 @@ _ADVANCED = (
     ("noise_quantile", "Noise Quantile", dict(min=0.01, max=0.99, subtype="FACTOR"),
      "The noise floor is this quantile, over the points, of their lines' spread"),
     ("noise_factor", "Noise Factor", dict(min=0.0, max=10.0),
-     "σ and the flatness threshold are at least this many times the noise floor"),
+     "σ and the flatness threshold are at least this many times the noise floor, and a "
+     "one-face split's second face stands this many times out of the first's noise"),
     ("noise_target_deg", "Noise Target (°)", dict(min=0.5, max=60.0),
      "Clouds noisier than this are projected onto their local planes first"),
     ("denoise_k", "Denoise k", dict(min=4, max=128),
      "Neighbours of the local planes that noisy clouds are projected onto"),
     ("gap_distance", "Gap Distance", dict(min=0.0, max=5.0),
-     "Noisy clouds: fill a line's gaps with points this close to it, in spacings (0: off)"),
-    ("gap_support", "Gap Support", dict(min=1, max=16),
-     "... of the line through at least this many detected neighbours"),
+     "Noisy clouds: fill a line's gaps with points this close to the line of their detected "
+     "neighbours, in spacings (0: off)"),
     ("gap_reach", "Gap Reach", dict(min=0.0, max=10.0),
      "... and within this many spacings of one of them"),
     ("fold_k", "Fold k", dict(min=0, max=256),
@@ -108,14 +108,10 @@ _ADVANCED = (
      "A rim's neighbours' centroid lies off it by this share of their radius"),
     ("fold_min_density_ratio", "Fold Density Ratio", dict(min=0.0, max=10.0),
      "... and they lie this many times as densely in its plane as on one sheet"),
-    ("fold_max_kurtosis", "Fold Max Kurtosis", dict(min=0.0, max=10.0),
-     "... with at most this kurtosis of their distances from that plane"),
     ("exact_line_deg", "Exact Line (°)", dict(min=0.0, max=1.0, precision=4),
      "Two lines this close are the same plane: a cloud with many such is exact"),
     ("exact_line_share", "Exact Line Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
-     "A point is exact when this share of its lines are repeated"),
-    ("exact_cloud_share", "Exact Cloud Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
-     "A cloud is exact when this share of its points are"),
+     "A cloud is exact when its median point has this share of its lines repeated"),
     ("min_triangle_sine", "Min Triangle Sine", dict(min=0.0, max=0.99),
      "Drop triangles whose angle at the point has a sine below this (near-collinear)"),
 )
@@ -161,6 +157,13 @@ def _core_value(name: str, value):
     default = getattr(_D, name)
     if isinstance(default, str):
         return value.lower()  # Blender's enum items are upper-case
+    if isinstance(default, float):
+        # Blender keeps a FloatProperty in single precision: 0.1 comes back as
+        # 0.10000000149. The shortest decimal that names the same float32
+        # (0.1) is the value a user typed, and what the command line parses
+        # from the same text; without this the two paths disagreed on 3
+        # points of ABC 0133 (issue 19).
+        return float(str(np.float32(value)))
     return type(default)(value)
 
 

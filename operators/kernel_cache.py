@@ -9,9 +9,13 @@ would compile again. The extension's user folder
 (``bpy.utils.extension_path_user``) is writable and kept for data like this,
 so the cache goes there (core/detect/kernels.py, ``SHARP_FEATURES_KERNEL_CACHE``).
 
-At register the kernels are loaded on a daemon thread, so that the compile
-of a first session (or the cache read of a later one) is done before the
-first click rather than in it.
+With an interface, the kernels are loaded on a thread at register, so that
+the compile of a first session (or the cache read of a later one) is done
+before the first click rather than in it. Not a daemon thread: quitting
+Blender during a first compile waits for it (some seconds, once), since an
+interpreter torn down under a running compile can crash. Under
+``--background`` nothing is started: a batch job loads them at its first
+detection, and a script that never detects does not wait for a compile.
 """
 
 from __future__ import annotations
@@ -43,7 +47,8 @@ def register():
         # Read when the kernels load, once per session, before numba decides
         # where its cache goes.
         os.environ[kernels.CACHE_ENV] = folder
-    threading.Thread(target=kernels.load, name="sharp-features-kernels", daemon=True).start()
+    if not bpy.app.background:
+        threading.Thread(target=kernels.load, name="sharp-features-kernels").start()
 
 
 def unregister():

@@ -1,6 +1,7 @@
 """The Detect Sharp Features operator, headless, on the installed extension."""
 
 import dataclasses
+import subprocess
 import sys
 from types import SimpleNamespace
 
@@ -20,6 +21,7 @@ from blender_scenes import (
 from core import detect
 from core.detect.parameters import Parameters
 from core.evaluation import shapes
+from testdata import REPO, shared_path
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -219,6 +221,29 @@ def test_ply_imported_with_blenders_importer_works(blank, tmp_path):
     feature = attribute(obj.data, "sharp_feature", bool)
     assert (feature == detect(world).is_feature).all()
     assert feature.sum() == truth.sum()
+
+
+def test_operator_and_command_line_give_the_same_flags_on_an_abc_part(blank, tmp_path):
+    """ABC 0133 written as a plain binary PLY (x y z only), imported with
+    Blender's own importer and detected with the defaults, against
+    ``python -m core detect`` on the same file: the same flag on every point."""
+    bpy = blank
+    from core.formats.points import read_points, write_points
+    points = read_points(shared_path("pcednet", "abc", "GT", "0133.ply"))
+    path = str(tmp_path / "0133.ply")
+    write_points(path, points)
+    assert bpy.ops.wm.ply_import(filepath=path) == {"FINISHED"}
+    obj = bpy.context.active_object
+    assert len(obj.data.vertices) == len(points)
+    assert bpy.ops.object.detect_sharp_features() == {"FINISHED"}
+    feature = attribute(obj.data, "sharp_feature", bool)
+    out = tmp_path / "flags.txt"
+    proc = subprocess.run([sys.executable, "-m", "core", "detect", path, "--out", str(out),
+                           "--quiet"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    cli = np.loadtxt(out, dtype=np.int64).astype(bool)
+    assert feature.sum() > 1000
+    assert np.array_equal(feature, cli), f"{int((feature != cli).sum())} points differ"
 
 
 # ---- bad states: a clear report and CANCELLED, and nothing written
@@ -432,16 +457,24 @@ def test_parameter_names_have_one_source(blank, addon):
         assert name in operator and name in scene, name
     # Adjust Last Operation lists them as the panel does: parameters, then options.
     assert tuple(operator.keys())[1:] == names + settings.OPTION_NAMES
-    # Every parameter changed at once comes back through the properties.
+    # Every parameter changed at once comes back through the properties,
+    # exactly as typed: Blender keeps floats in single precision, and the
+    # value read back is the decimal the user typed, which the command line
+    # parses from the same text (so both paths run the same parameters).
     changed = {}
     for name in names:
         value = getattr(core(), name)
         changed[name] = "global" if isinstance(value, str) else (
-            value + 1 if isinstance(value, int) else value * 0.9)
+            value + 1 if isinstance(value, int) else round(value * 1.1, 4))
     params = dataclasses.replace(core(), **changed)
     props = SimpleNamespace(**settings.property_values(params))
     assert props.method == "GLOBAL"
     assert settings.parameters_from(props) == params
+    scene_settings = bpy.context.scene.sharp_features
+    for name, value in settings.property_values(params).items():
+        setattr(scene_settings, name, value)
+    assert settings.parameters_from(scene_settings) == params
+    assert settings.parameters_from(scene_settings).sigma == 0.11  # float32 holds 0.109999999
 
 
 def test_parent_with_non_uniform_scale_is_honoured(blank):

@@ -132,7 +132,7 @@ def test_exact_share_is_the_same_on_either_path(monkeypatch):
     for points in clouds:
         frame = normalised_frame(points)
         nbr = nearest_neighbours(frame, 20)
-        fast = exact_share(frame, nbr, 20, 0.17, 1e-4, 0.2)
+        fast = exact_share(frame, nbr, 20, 0.17, 1e-4)
         monkeypatch.setenv(kernels.ENV, "numpy")
-        assert exact_share(frame, nbr, 20, 0.17, 1e-4, 0.2) == fast
+        assert exact_share(frame, nbr, 20, 0.17, 1e-4) == fast
         monkeypatch.delenv(kernels.ENV)

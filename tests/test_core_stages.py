@@ -171,15 +171,15 @@ def test_exact_clouds_are_told_from_noisy_ones():
     def share(points):
         frame = normalised_frame(points)
         nbr = nearest_neighbours(frame, d.k)
-        return exact_share(frame, nbr, d.k, d.min_triangle_sine, np.radians(d.exact_line_deg),
-                           d.exact_line_share)
+        return exact_share(frame, nbr, d.k, d.min_triangle_sine, np.radians(d.exact_line_deg))
+    # The median point's share of repeated lines, against exact_line_share (0.2).
     hole, _ = shapes.cube_with_hole()
-    assert share(hole) >= 0.9
-    assert share(shapes.cube(20)[0]) >= 0.9
-    assert share(shapes.jitter(hole, 0.05, seed=0)) < 0.05     # noise of 0.02 spacings
+    assert share(hole) >= 0.5
+    assert share(shapes.cube(20)[0]) >= 0.5
+    assert share(shapes.jitter(hole, 0.05, seed=0)) < 0.1      # noise of 0.02 spacings
     assert share(shapes.sphere_patch(3000)[0]) < 0.1       # exact, but curved: no tie
     # float32 coordinates, as in PLY files, are still exact
-    assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.9
+    assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.5
 
 
 def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
@@ -203,7 +203,7 @@ def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
         # holes 1.5 spacings long, which the neighbourhoods span
         holes = (np.abs(((p[:, 0] + 1.25) % 0.5) - 0.25) < 0.75 * h.mean()) & (np.abs(p[:, 0]) < 1.3)
         detected = near & inside & ~holes
-        out = fill_gaps(p, detected, nbr, h, d.gap_distance, d.gap_support, d.gap_reach)
+        out = fill_gaps(p, detected, nbr, h, d.gap_distance, d.gap_reach)
         assert (out >= detected).all()
         on_line = np.abs(p[:, 1]) < 0.3 * h.mean()
         closed.append(out[on_line & holes & inside])
@@ -215,8 +215,7 @@ def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
         # spacings from y = 0, for a band of 0.8)
         assert (np.abs(p[added, 1]) <= 0.8 * h.mean() + d.gap_distance * h[added]).all()
         blob = np.hypot(p[:, 0], p[:, 1]) < 0.15
-        assert np.array_equal(fill_gaps(p, blob, nbr, h, d.gap_distance, d.gap_support,
-                                        d.gap_reach), blob)
+        assert np.array_equal(fill_gaps(p, blob, nbr, h, d.gap_distance, d.gap_reach), blob)
     closed = np.concatenate(closed)
     assert closed.size >= 12
     assert closed.mean() >= 0.65                                      # holes closed (measured 0.71)
@@ -304,7 +303,7 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     """Fillets of 9 spacings meet their faces tangentially: the one-face test
     adds nothing there (nor does the rest of the detector at 13 spacings).
     With noise the second face must stand out of the first face's own
-    scatter (one_face_noise_factor): on the box moved by noise of 0.1
+    scatter (noise_factor times its RMS): on the box moved by noise of 0.1
     spacings the edge recall rises (measured 0.81 to 0.91; 0.76 to 0.91
     before issue 17's ablations), and a noisy sphere gets almost no
     feature: none at 0.1 spacings of noise, 36 of its 20,000 points at 0.6
@@ -378,7 +377,7 @@ def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
 
     def folds(points):
         return fold_points(points, cKDTree(points), d.fold_k, d.fold_min_offset,
-                           d.fold_min_density_ratio, d.fold_max_kurtosis)
+                           d.fold_min_density_ratio)
 
     found = folds(plate)
     dist = shapes.distance_to_box_edges(plate, size) / h

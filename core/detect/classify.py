@@ -210,7 +210,7 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     no second cluster forms (many of the samples beside an edge of a box
     sampled uniformly at random: docs/results.md, one_face_residual). Here
     the neighbours further from the plane of the one face than ``one_face_residual`` local spacings
-    plus ``one_face_noise_factor`` times the RMS height of the face's own
+    plus ``noise_factor`` times the RMS height of the face's own
     neighbours above it are taken as a second face, and the point is an edge
     when the two faces pass the same tests as Gauss-map faces: at least
     three neighbours each, each with the other on one side, their line
@@ -227,7 +227,7 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     # noise's height on a noisy one.
     own = member[:, :, 0]
     rms = np.sqrt((np.where(own, height, 0.0) ** 2).sum(axis=1) / np.maximum(own.sum(axis=1), 1))
-    off_plane = height > (params.one_face_residual * h + params.one_face_noise_factor * rms)[:, None]
+    off_plane = height > (params.one_face_residual * h + params.noise_factor * rms)[:, None]
     # Votes as face_votes gives them: 2 marks a member of a face.
     two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
     faces = np.repeat(usable, 2, axis=1) & face_members_ok(two, 2)

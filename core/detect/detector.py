@@ -216,7 +216,9 @@ def detect(points, params: Parameters = Parameters(),
                          f"{params.k + 1}")
     prog = Progress(progress, cancel)
     workers = worker_count(workers)
-    threading.Thread(target=kernels.load, name="sharp-features-kernels", daemon=True).start()
+    # Not a daemon: a process that ends while numba compiles must wait for
+    # it, since an interpreter torn down under a running compile can crash.
+    threading.Thread(target=kernels.load, name="sharp-features-kernels").start()
     # The stages' shares of the progress bar follow their measured shares of
     # the time (bench/speed.py clouds, 100k to 1M points): the set-up (kNN,
     # spacing, noise floor) about a third, the first pass most of the rest.
@@ -235,8 +237,8 @@ def detect(points, params: Parameters = Parameters(),
     spacing = local_spacing(frame, neighbours, tick=prog.tick)
     prog.stage(0.27, 0.3)
     exact = exact_share(frame, neighbours, params.k, params.min_triangle_sine,
-                        np.radians(params.exact_line_deg), params.exact_line_share,
-                        tick=prog.tick, workers=workers) >= params.exact_cloud_share
+                        np.radians(params.exact_line_deg), tick=prog.tick,
+                        workers=workers) >= params.exact_line_share
     nominal = params.levels()
     projected = False
     plain = neighbours
@@ -278,7 +280,7 @@ def detect(points, params: Parameters = Parameters(),
         detected = features
         prog.tick()
         features = fill_gaps(frame, detected, plain, spacing, params.gap_distance,
-                             params.gap_support, params.gap_reach)
+                             params.gap_reach)
         filled = np.flatnonzero(features & ~detected)
     folds = None
     fold_k = min(params.fold_k, n - 1)
@@ -286,8 +288,8 @@ def detect(points, params: Parameters = Parameters(),
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
         folds = fold_points(raw, tree, fold_k, params.fold_min_offset,
-                            params.fold_min_density_ratio, params.fold_max_kurtosis,
-                            tick=prog.tick, workers=workers) & ~features
+                            params.fold_min_density_ratio, tick=prog.tick,
+                            workers=workers) & ~features
         features = features | folds
     prog.finish()
 

@@ -12,7 +12,7 @@ PCEDNet benchmark is such a plate, and the clustering alone finds none of
 its sharp points (docs/results.md, fold_k).
 
 At a scale larger than the plate's thickness its rim is the boundary of a
-two-sheeted surface. Three measures over the ``k`` nearest neighbours find
+two-sheeted surface. Two measures over the ``k`` nearest neighbours find
 it without the triangles:
 
 - one-sided: the neighbours' centroid lies off the point, in the plane of
@@ -26,16 +26,14 @@ it without the triangles:
   with r6 the distance to the 6th nearest neighbour, which lies on the
   same sheet while the sheets are more than about 1.5 spacings apart. One
   sheet gives a ratio of 1, two give 2 (noise moves the measured ratios a
-  little, docs/results.md, fold_k);
-- two sheets, by shape: the neighbours' distances from the plane have a low
-  kurtosis (fourth moment over the squared second): 3 for one sheet with
-  Gaussian noise, less for two sheets (1 for two exact ones). Uniform noise
-  also gives less (a ball's: 15/7), so this only backs the density, which
-  noise raises: the sheet's own nearest neighbours move apart.
+  little, docs/results.md, fold_k).
 
-Each measure scatters from point to point, so the density ratio and the
-kurtosis are taken as their medians over the point's neighbours: the shape
-of the surface around it. Only all three together: one sheet's open border
+The density ratio scatters from point to point, so it is taken as its
+median over the point's neighbours: the shape of the surface around it.
+Until issue 17 a third measure backed it, a low kurtosis of the neighbours'
+distances from the plane; left out, the fold scores rose (A +0.005, B ±0)
+and a noisy open sheet's border still gives no fold point
+(docs/results.md, Parameter ablations of issue 17). Only both together: one sheet's open border
 (a scan's edge) is one-sided but has one sheet; a plate's interior has two
 sheets but is not one-sided; a noisy box's 90° edge is not one-sided at
 this scale.
@@ -44,10 +42,8 @@ Where it fails: when the noise reaches the plate's thickness, a plate and
 one thick noisy sheet are the same cloud, and a noisy open sheet's border
 starts to fire (docs/results.md, fold_k, for where).
 
-It runs only on the heavily noisy clouds that core/detect/noise.py projects.
-On an exact or mildly noisy cloud a curved open sheet also has a low kurtosis
-(the heights of a paraboloid over a disc are uniform, kurtosis 1.8), so its
-border would fire, and the Gauss map sees the plates' side walls there
+It runs only on the heavily noisy clouds that core/detect/noise.py projects:
+on an exact or mildly noisy cloud the Gauss map sees the plates' side walls
 anyway.
 """
 
@@ -69,41 +65,33 @@ BLOCK = 8192
 def _plane_moments(points: np.ndarray, nb: np.ndarray):
     """For each row of ``nb`` (M, k+1) neighbour indices, nearest first and
     the point itself first of all: its in-plane offset from the centroid
-    over the in-plane RMS radius, the density ratio (plane over own
-    sheet), and the kurtosis of the neighbours' distances from their
-    least-squares plane. Three (M,) arrays."""
+    over the in-plane RMS radius, and the density ratio (plane over own
+    sheet). Two (M,) arrays."""
     q = points[nb]
     centre = q.mean(axis=1)
     x = q - centre[:, None, :]
-    # matmul, not einsum, and h² squared, not h ** 4: about twice as fast
-    # over the block (docs/results.md, Speed).
+    # matmul, not einsum: about twice as fast over the block (docs/results.md, Speed).
     var, vec = np.linalg.eigh(np.matmul(x.transpose(0, 2, 1), x) / nb.shape[1])
     normal = vec[:, :, 0]
     off = points[nb[:, 0]] - centre
     off -= np.einsum("md,md->m", off, normal)[:, None] * normal
     radius2 = var[:, 1] + var[:, 2]
     offset = np.where(radius2 > 0, np.sqrt((off ** 2).sum(axis=1) / np.maximum(radius2, 1e-300)), 0.0)
-    h2 = np.square(np.matmul(x, normal[:, :, None])[..., 0])
-    m2 = h2.mean(axis=1)
-    m4 = np.square(h2).mean(axis=1)
-    # A sheet without any spread across it (m2 = 0) is one exact plane: no fold.
-    kurtosis = np.where(m2 > 0, m4 / np.maximum(m2 ** 2, 1e-300), np.inf)
     r6 = np.linalg.norm(q[:, SHEET_RANK] - q[:, 0], axis=1)
     ratio = np.where(radius2 > 0, nb.shape[1] * r6 ** 2 / np.maximum(2 * radius2 * SHEET_RANK, 1e-300), 0.0)
-    return offset, ratio, kurtosis
+    return offset, ratio
 
 
 def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
-                min_density_ratio: float, max_kurtosis: float,
+                min_density_ratio: float,
                 tick: Optional[Callable[[float], None]] = None,
                 workers: Optional[int] = None) -> np.ndarray:
     """(N,) bool: the points on the rim of a two-sheeted surface.
 
     points (N, 3), any unit (all measures are scale-free); tree: their
     kd-tree; k: neighbours per point; min_offset: the one-sidedness needed
-    (in-plane centroid offset over RMS radius); min_density_ratio and
-    max_kurtosis: the two-sheet tests, on the medians over the point's
-    neighbours. tick: called with the fraction done between blocks;
+    (in-plane centroid offset over RMS radius); min_density_ratio: the
+    two-sheet test, on the median over the point's neighbours. tick: called with the fraction done between blocks;
     workers: threads (core/threads.worker_count).
     """
     n = len(points)
@@ -112,7 +100,6 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
         return out
     offset = np.empty(n)
     ratio = np.empty(n)
-    kurtosis = np.empty(n)
     neighbours = np.empty((n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
 
     def measure(start):
@@ -124,7 +111,7 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
         # The tree returns the point itself first, except among exact copies,
         # which the detector has removed before.
         neighbours[start:stop] = nb
-        offset[start:stop], ratio[start:stop], kurtosis[start:stop] = _plane_moments(points, nb)
+        offset[start:stop], ratio[start:stop] = _plane_moments(points, nb)
 
     for_each_block(measure, range(0, n, BLOCK), workers)
     candidates = np.flatnonzero(offset >= min_offset)
@@ -133,6 +120,5 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
             tick(0.8 + 0.2 * start / candidates.size)
         c = candidates[start:start + BLOCK]
         around = neighbours[c]
-        out[c] = ((np.median(ratio[around], axis=1) >= min_density_ratio)
-                  & (np.median(kurtosis[around], axis=1) <= max_kurtosis))
+        out[c] = np.median(ratio[around], axis=1) >= min_density_ratio
     return out

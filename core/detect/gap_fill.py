@@ -26,22 +26,26 @@ import numpy as np
 #: A neighbourhood's accepted points form a line when their second principal
 #: variance is at most this share of the first.
 LINE_RATIO = 0.2
+#: The fewest accepted neighbours that make a line. Until issue 17 this was a
+#: parameter, 3; 2 changes no cloud of the development corpus by more than
+#: 0.004 MCC (docs/results.md, Parameter ablations of issue 17).
+MIN_SUPPORT = 2
 
 
 def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
-              spacing: np.ndarray, distance: float, support: int, reach: float) -> np.ndarray:
+              spacing: np.ndarray, distance: float, reach: float) -> np.ndarray:
     """(N,) bool: ``features`` with the gaps of its lines filled.
 
     points (N, 3); features (N,) bool; neighbours (N, K) int, each row the K
     nearest other points; spacing (N,) the local sample spacing; distance:
     how far from the line of its accepted neighbours a point may lie, in
-    spacings; support: how many accepted neighbours it needs; reach: how
+    spacings (its accepted neighbours are MIN_SUPPORT at least); reach: how
     far, in local spacings, its nearest accepted neighbour may be (a hole
     closes from its ends; nothing is taken midway between two parallel
     lines, whose detections also form "a line" across them).
     """
     out = features.copy()
-    q = np.flatnonzero(~out & (out[neighbours].sum(axis=1) >= support))
+    q = np.flatnonzero(~out & (out[neighbours].sum(axis=1) >= MIN_SUPPORT))
     if not q.size:
         return out
     nb = neighbours[q]

@@ -30,6 +30,7 @@ threads at once.
 from __future__ import annotations
 
 import os
+import threading
 from functools import lru_cache
 
 from ..progress import call_polling
@@ -38,14 +39,21 @@ ENV = "SHARP_FEATURES_KERNELS"
 CACHE_ENV = "SHARP_FEATURES_KERNEL_CACHE"
 
 
+#: One load at a time: the detector's helper thread, its stages and Blender's
+#: start-up load may ask at once, and two compiles side by side would only
+#: race for the same cache files.
+_LOADING = threading.Lock()
+
+
 @lru_cache(maxsize=1)
 def _compiled():
-    try:
-        numba_kernels = _import_kernels(os.environ.get(CACHE_ENV, "").strip())
-        _try_each(numba_kernels)
-    except Exception:  # no numba, numba refusing this numpy, or a failed compile
-        return None
-    return numba_kernels
+    with _LOADING:
+        try:
+            numba_kernels = _import_kernels(os.environ.get(CACHE_ENV, "").strip())
+            _try_each(numba_kernels)
+        except Exception:  # no numba, numba refusing this numpy, or a failed compile
+            return None
+        return numba_kernels
 
 
 def _import_kernels(cache_dir: str):

@@ -114,47 +114,46 @@ def noise_floor(points: np.ndarray, neighbours: np.ndarray, ks: list[int],
 
 
 def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: float,
-                max_angle: float, line_share: float, tick=None,
-                workers: int | None = None) -> float:
-    """The share of the noise sample whose lines are exact: at least
-    ``line_share`` of a point's valid lines have another of its lines within
-    ``max_angle`` radians. Triangles of samples that lie exactly in one plane
-    share their normal; noise leaves no two alike (Parameters.exact_line_deg).
+                max_angle: float, tick=None, workers: int | None = None) -> float:
+    """The median, over the noise sample, of the share of a point's valid
+    lines that have another of its lines within ``max_angle`` radians: the
+    cloud is exact when it reaches Parameters.exact_line_share. Triangles of
+    samples that lie exactly in one plane share their normal; noise leaves
+    no two alike (Parameters.exact_line_deg). The upper median (the value at
+    rank M // 2 of M): at least half of the sample reach it.
 
     points (N, 3), neighbours (N, >= k) over the whole cloud. A sample of at
-    most SAMPLE_POINTS / 2 points, in blocks of 100 (B·n² cosines each).
+    most SAMPLE_POINTS / 2 points, in blocks (B·n² cosines each).
     """
     sample = noise_sample(len(points))[::2]
+    if not len(sample):
+        return 0.0
     limit = np.cos(max_angle)
+    share = np.empty(len(sample))
     compiled = kernels.load(tick)
-    if compiled is not None:
-        share = np.empty(len(sample))
-        pts = np.ascontiguousarray(points, dtype=np.float64)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
 
-        def measure(start):
-            if tick is not None:
-                tick()
-            rows = sample[start:start + NOISE_CHUNK]
-            compiled.repeated_share(pts, np.ascontiguousarray(rows, dtype=np.int64),
-                                    np.ascontiguousarray(neighbours[rows, :k], dtype=np.int64), k,
-                                    float(min_sine), float(limit),
-                                    share[start:start + NOISE_CHUNK])
-
-        for_each_block(measure, range(0, len(sample), NOISE_CHUNK), workers)
-        return float((share >= line_share).mean()) if len(sample) else 0.0
-    exact = 0
-    for start in range(0, len(sample), 100):
+    def measure(start):
         if tick is not None:
             tick()
-        rows = sample[start:start + 100]
-        lines, valid = triangle_lines(points, rows, neighbours[rows], k, min_sine)
-        cos = np.abs(np.matmul(lines, lines.transpose(0, 2, 1)))
-        n = lines.shape[1]
-        cos[:, np.arange(n), np.arange(n)] = 0.0      # invalid lines are zero: never close
-        repeated = (cos >= limit).any(axis=2) & valid
-        share = repeated.sum(axis=1) / np.maximum(valid.sum(axis=1), 1)
-        exact += int((share >= line_share).sum())
-    return exact / max(len(sample), 1)
+        stop = min(start + NOISE_CHUNK, len(sample))
+        rows = sample[start:stop]
+        if compiled is not None:
+            compiled.repeated_share(pts, np.ascontiguousarray(rows, dtype=np.int64),
+                                    np.ascontiguousarray(neighbours[rows, :k], dtype=np.int64), k,
+                                    float(min_sine), float(limit), share[start:stop])
+            return
+        for at in range(start, stop, 100):  # numpy: 100 points' n² cosines at a time
+            part = sample[at:min(at + 100, stop)]
+            lines, valid = triangle_lines(points, part, neighbours[part], k, min_sine)
+            cos = np.abs(np.matmul(lines, lines.transpose(0, 2, 1)))
+            n = lines.shape[1]
+            cos[:, np.arange(n), np.arange(n)] = 0.0      # invalid lines are zero: never close
+            repeated = (cos >= limit).any(axis=2) & valid
+            share[at:at + len(part)] = repeated.sum(axis=1) / np.maximum(valid.sum(axis=1), 1)
+
+    for_each_block(measure, range(0, len(sample), NOISE_CHUNK), workers)
+    return float(np.sort(share)[len(share) // 2])
 
 
 def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,

@@ -84,16 +84,16 @@ class Parameters:
     max_edge_distance: float = 0.6
     #: A point whose Gauss map holds one face only is tested for a second
     #: face among its neighbours further than this many local spacings from
-    #: the first face's plane (classify._one_face_split); 0 turns it off.
-    #: Our addition, for irregular samples, where a sample beside an edge
-    #: sees the other face's lines smeared into no cluster. The value
-    #: matters little from 0.02 to 0.2 (docs/results.md, one_face_residual).
+    #: the first face's plane, plus ``noise_factor`` times the RMS height of
+    #: the first face's own neighbours above it, so that noise does not make
+    #: a second face (classify._one_face_split); 0 turns it off. Our
+    #: addition, for irregular samples, where a sample beside an edge sees
+    #: the other face's lines smeared into no cluster. The value matters
+    #: little from 0.02 to 0.2 (docs/results.md, one_face_residual); the
+    #: noise term had a factor of its own, 3, until issue 17 (2, 3 and 4
+    #: behaved alike; 2.5, the noise floor's, changes the fold scores by
+    #: +0.000 and +0.001).
     one_face_residual: float = 0.05
-    #: ... plus this many times the RMS height of the first face's own
-    #: neighbours above its plane, so that noise does not make a second
-    #: face. With it the test runs on noisy clouds too; 2, 3 and 4 behave
-    #: alike (docs/results.md, one_face_noise_factor).
-    one_face_noise_factor: float = 3.0
 
     #: A feature's faces must meet at a dihedral angle below this (degrees;
     #: 180 turns it off): 150° is a turn of 30°, Blender's default for sharp
@@ -106,7 +106,10 @@ class Parameters:
     #: A corner needs three faces whose normals differ pairwise by more than
     #: this multiple of σ; closer faces are one curved surface split by the
     #: clustering (see analysis.distinct_faces). Our addition; the paper
-    #: counts clusters only.
+    #: counts clusters only. MCC does not see it (it decides edge or
+    #: corner), but the feature lines do: at 2, the edges' factor, one of
+    #: six random boxes chains into 17 lines for its 12 edges, against at
+    #: most 15 at 3 (docs/results.md, Parameter ablations of issue 17).
     corner_min_angle_factor: float = 3.0
     #: ... and an edge needs two faces further apart than this multiple of
     #: σ. Our addition: a sample beside an edge sees one face's lines smeared
@@ -120,8 +123,9 @@ class Parameters:
     #: ν(k) is this quantile, over the points, of their lines' median spread.
     noise_quantile: float = 0.25
     #: σ and the flatness threshold are never below this multiple of the
-    #: lines' noise spread ν(k). One factor for both: they were two, of equal
-    #: value, until issue 17 (docs/results.md, noise_factor).
+    #: lines' noise spread ν(k), and the one-face test's second face stands
+    #: this many times out of the first face's scatter. One factor for all
+    #: three: they were three until issue 17 (docs/results.md, noise_factor).
     noise_factor: float = 2.5
     #: Where ν(k) exceeds this (degrees), the points are projected onto the
     #: least-squares planes of their ``denoise_k`` nearest neighbours, again
@@ -134,18 +138,17 @@ class Parameters:
     denoise_k: int = 16
     #: On every cloud that is not exact (see ``exact_line_deg``) the
     #: detections' gaps along a line are filled (core/detect/gap_fill.py): a
-    #: point within ``gap_distance`` local spacings of the line of at least
-    #: ``gap_support`` detected neighbours, between their ends, and within
+    #: point within ``gap_distance`` local spacings of the line of its
+    #: detected neighbours (two at least), between their ends, and within
     #: ``gap_reach`` spacings of one of them, is taken too (a distance of 0
     #: turns it off). Our addition: on a noisy cloud each point's test is
     #: decided by the noise as much as by the surface, and a line's
     #: detections come out dotted. The reach keeps points midway between two
-    #: parallel lines out; the distance is the best of those tried, and the
-    #: support matters little (docs/results.md, gap_distance).
+    #: parallel lines out; the distance is the best of those tried
+    #: (docs/results.md, gap_distance).
     #: Exact clouds keep their holes: there no sample lies close enough to
     #: the feature (the ABC labels have the same holes).
     gap_distance: float = 0.35
-    gap_support: int = 3
     gap_reach: float = 1.5
     #: On noisy clouds (those projected, see ``noise_target_deg``)
     #: the rims of sheets thinner than the neighbourhood are found as well
@@ -154,22 +157,23 @@ class Parameters:
     #: looks flat. Over its ``fold_k`` nearest neighbours a point is on such
     #: a rim when their centroid lies off it in their plane by at least
     #: ``fold_min_offset`` of their RMS radius there (0 inside a sheet, 0.75
-    #: on a straight border), and, as medians over its neighbours, they lie
-    #: at least ``fold_min_density_ratio`` times as densely in that plane as
-    #: on the point's own sheet (one sheet: 1, two: 2) with a kurtosis of
-    #: their distances from the plane of at most ``fold_max_kurtosis`` (one
-    #: sheet with Gaussian noise: 3). Our addition. The values: the best on
-    #: the noisy benchmark plate that still leaves a noisy open sheet's
-    #: border alone (docs/results.md, fold_k). ``fold_k`` 0 turns the test
-    #: off; otherwise at least 6.
+    #: on a straight border), and, as the median over its neighbours, they
+    #: lie at least ``fold_min_density_ratio`` times as densely in that plane
+    #: as on the point's own sheet (one sheet: 1, two: 2). Our addition. The
+    #: values: the best on the noisy benchmark plate that still leaves a
+    #: noisy open sheet's border alone (docs/results.md, fold_k); without the
+    #: density test, 930 of 20,000 points on such a border fire. ``fold_k`` 0
+    #: turns the test off; otherwise at least 6.
     fold_k: int = 60
     fold_min_offset: float = 0.4
     fold_min_density_ratio: float = 1.7
-    fold_max_kurtosis: float = 2.5
     #: A cloud is exact (samples lying exactly on their surfaces, as the
-    #: vertices of a CAD mesh are) when at least ``exact_cloud_share`` of the
-    #: noise sample have ``exact_line_share`` of their lines repeated: another
-    #: of their lines within ``exact_line_deg`` (two triangles in one plane).
+    #: vertices of a CAD mesh are) when the median point of the noise sample
+    #: has ``exact_line_share`` of its lines repeated: another of its lines
+    #: within ``exact_line_deg`` (two triangles in one plane). The share
+    #: matters little from 0.1 to 0.3; with any one repeated line (a share
+    #: near 0) the fold scores fall by 0.08 and 0.05 (docs/results.md,
+    #: Parameter ablations of issue 17).
     #: Noise leaves no two triangles coplanar (docs/results.md,
     #: exact_line_deg), and an exact cloud gets no noise floor, projection
     #: or stride: there is no noise, and what raises its ν is structure, such as a plate
@@ -179,10 +183,11 @@ class Parameters:
     #: the spread of any noise worth the name. Our addition.
     exact_line_deg: float = 0.006
     exact_line_share: float = 0.2
-    exact_cloud_share: float = 0.5
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
-    #: not treat degenerate triangles).
+    #: not treat degenerate triangles). Left out (0), the fold scores fall by
+    #: 0.002 only, but the NH-Rep part's lines lose coverage (0.781 to 0.749;
+    #: docs/results.md, Parameter ablations of issue 17).
     min_triangle_sine: float = 0.17  # sin 10°
 
     def validated(self) -> "Parameters":
@@ -212,30 +217,26 @@ class Parameters:
             raise ValueError(f"flatness_deg must be in (0, 90), not {self.flatness_deg}")
         if not (0.0 <= self.min_cluster_relative <= 1.0):
             raise ValueError(f"min_cluster_relative must be in [0, 1], not {self.min_cluster_relative}")
-        if not (0.0 <= self.min_cluster_share < 0.5):
-            raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (0.0 <= self.min_triangle_sine < 1.0):
             raise ValueError(f"min_triangle_sine must be in [0, 1), not {self.min_triangle_sine}")
+        if not (0.0 <= self.min_cluster_share < 0.5):
+            raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (isinstance(self.denoise_k, int) and self.denoise_k >= 4):
             raise ValueError(f"denoise_k must be a whole number >= 4, not {self.denoise_k}")
-        if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0
-                and 0.0 < self.exact_cloud_share <= 1.0):
-            raise ValueError("exact_line_deg must be in [0, 90) and the exact shares in (0, 1]")
+        if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0):
+            raise ValueError("exact_line_deg must be in [0, 90) and exact_line_share in (0, 1]")
         if not (0.0 < self.max_dihedral_deg <= 180.0):
             raise ValueError(f"max_dihedral_deg must be in (0, 180], not {self.max_dihedral_deg}")
-        if not (0.0 <= self.one_face_residual < math.inf and 0.0 <= self.one_face_noise_factor < math.inf):
-            raise ValueError("one_face_residual and one_face_noise_factor must be finite numbers >= 0")
+        if not (0.0 <= self.one_face_residual < math.inf and 0.0 <= self.noise_factor < math.inf):
+            raise ValueError("one_face_residual and noise_factor must be finite numbers >= 0")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
-        if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0
-                and isinstance(self.gap_support, int) and self.gap_support >= 1):
-            raise ValueError("gap_distance and gap_reach must be >= 0 and gap_support a whole "
-                             "number >= 1")
+        if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0):
+            raise ValueError("gap_distance and gap_reach must be >= 0")
         if not (isinstance(self.fold_k, int) and (self.fold_k == 0 or 6 <= self.fold_k <= 256)):
             raise ValueError(f"fold_k must be 0 (off) or a whole number from 6 to 256, not {self.fold_k}")
-        if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0
-                and self.fold_max_kurtosis >= 0.0):
-            raise ValueError("fold_min_offset, fold_min_density_ratio and fold_max_kurtosis must be >= 0")
+        if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0):
+            raise ValueError("fold_min_offset and fold_min_density_ratio must be >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         if not (0.0 < self.noise_quantile < 1.0):
