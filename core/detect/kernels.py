@@ -12,7 +12,7 @@ neighbourhoods.
 numba compiles the kernels on a machine's first run (measured in
 docs/results.md, Speed) and caches the machine code, by default beside this
 module. ``SHARP_FEATURES_KERNEL_CACHE`` names another folder: Blender's
-extension sets it to its user folder (operators/preferences.py), since its
+extension sets it to its user folder (operators/kernel_cache.py), since its
 own folder is replaced at every upgrade and may be read-only.
 
 Why compiled: both stages are a few hundred small operations per point on a
