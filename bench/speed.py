@@ -196,8 +196,9 @@ def main(argv=None) -> int:
                 out = os.path.join(tmp, f"threads-{threads}.npy")
                 seconds, _ = ours(path, out, args.method, threads, env, args.repeat)
                 base = base or seconds
-                same = flags is None or np.array_equal(flags, np.load(out))
-                flags = np.load(out) if flags is None else flags
+                these = np.load(out)
+                flags = these if flags is None else flags
+                same = np.array_equal(flags, these)
                 print(f"threads {threads:>3}: {seconds:7.2f} s, speed-up {base / seconds:4.2f}×, "
                       f"flags {'identical' if same else 'DIFFERENT'}", flush=True)
         if args.agreement_up_to:

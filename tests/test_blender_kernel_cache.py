@@ -95,12 +95,8 @@ def _child(script: str, resources: str, *args: str) -> dict:
 
 
 def _writable_again(folder: str) -> None:
-    for root, dirs, _files in os.walk(folder):
-        for name in dirs:
-            path = os.path.join(root, name)
-            os.chmod(path, os.stat(path).st_mode | stat.S_IWUSR)
-    for root, _dirs, files in os.walk(folder):
-        for name in files:
+    for root, dirs, files in os.walk(folder):
+        for name in dirs + files:
             path = os.path.join(root, name)
             os.chmod(path, os.stat(path).st_mode | stat.S_IWUSR)
 

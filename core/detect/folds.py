@@ -33,10 +33,11 @@ median over the point's neighbours: the shape of the surface around it.
 Until issue 17 a third measure backed it, a low kurtosis of the neighbours'
 distances from the plane; left out, the fold scores rose (A +0.005, B ±0)
 and a noisy open sheet's border still gives no fold point
-(docs/results.md, Parameter ablations of issue 17). Only both together: one sheet's open border
-(a scan's edge) is one-sided but has one sheet; a plate's interior has two
-sheets but is not one-sided; a noisy box's 90° edge is not one-sided at
-this scale.
+(docs/results.md, Parameter ablations of issue 17).
+
+Only both together: one sheet's open border (a scan's edge) is one-sided
+but has one sheet; a plate's interior has two sheets but is not one-sided;
+a noisy box's 90° edge is not one-sided at this scale.
 
 Where it fails: when the noise reaches the plate's thickness, a plate and
 one thick noisy sheet are the same cloud, and a noisy open sheet's border
@@ -91,8 +92,9 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     points (N, 3), any unit (all measures are scale-free); tree: their
     kd-tree; k: neighbours per point; min_offset: the one-sidedness needed
     (in-plane centroid offset over RMS radius); min_density_ratio: the
-    two-sheet test, on the median over the point's neighbours. tick: called with the fraction done between blocks;
-    workers: threads (core/threads.worker_count).
+    two-sheet test, on the median over the point's neighbours. tick: called
+    with the fraction done between blocks; workers: threads
+    (core/threads.worker_count).
     """
     n = len(points)
     out = np.zeros(n, dtype=bool)
