@@ -28,10 +28,11 @@ __all__ = ["detect", "feature_lines", "DetectionResult", "Parameters", "Cancelle
 # A function, not a lazy attribute: importing the subpackage core.detect binds
 # the name ``detect`` here to that subpackage, and this definition, made after
 # it, keeps ``from core import detect`` the function.
-def detect(points, params: Parameters = Parameters(), progress=None, cancel=None, workers=None):
+def detect(points, params: Parameters = Parameters(), progress=None, cancel=None, workers=None,
+           tuning=False):
     """Find the sharp feature points of a cloud: :func:`core.detect.detector.detect`."""
     from .detect.detector import detect as run
-    return run(points, params, progress=progress, cancel=cancel, workers=workers)
+    return run(points, params, progress=progress, cancel=cancel, workers=workers, tuning=tuning)
 
 
 _LAZY = {"DetectionResult": ".detect.detector", "feature_lines": ".lines.chaining",

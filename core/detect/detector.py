@@ -29,8 +29,13 @@ from .gap_fill import fill_gaps
 from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame, strided_neighbours
 from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
+from .tuning import Tuning, grid_sigmas, pack
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
+
+#: The share of the progress bar of a run's usual steps when it sweeps σ for
+#: live tuning too.
+TUNED_SHARE = 0.3
 
 
 @dataclass
@@ -52,6 +57,8 @@ class DetectionResult:
     sigma: np.ndarray
     seconds: float
     params: Parameters
+    #: The answer over a grid of σ (core/detect/tuning.py), when asked for.
+    tuning: Optional[Tuning] = None
 
     @property
     def counts(self) -> dict:
@@ -196,7 +203,7 @@ def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarra
 def detect(points, params: Parameters = Parameters(),
            progress: Optional[Callable[[float], None]] = None,
            cancel: Optional[Callable[[], bool]] = None,
-           workers: Optional[int] = None) -> DetectionResult:
+           workers: Optional[int] = None, tuning: bool = False) -> DetectionResult:
     """Find the sharp feature points of a cloud.
 
     points: (N, 3) array of coordinates, any unit. params: see Parameters.
@@ -205,6 +212,8 @@ def detect(points, params: Parameters = Parameters(),
     raises :class:`Cancelled` and returns nothing.
     workers: threads to use, None for every core the process may use
     (core/threads.worker_count); the result is the same for any count.
+    tuning: also test the cloud over a grid of σ around ``params.sigma``,
+    for live tuning (core/detect/tuning.py), into ``DetectionResult.tuning``.
     Raises ValueError (one line) for bad input: wrong shape, non-finite
     coordinates, fewer than k+1 points, bad parameters.
     """
@@ -214,7 +223,9 @@ def detect(points, params: Parameters = Parameters(),
     if len(given) < params.k + 1:
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
                          f"{params.k + 1}")
-    prog = Progress(progress, cancel)
+    # The sweep of live tuning tests the non-flat points about as often as
+    # the grid has values: it gets most of the bar.
+    prog = Progress(progress, cancel, share=TUNED_SHARE if tuning else 1.0)
     workers = worker_count(workers)
     # Not a daemon: a process that ends while numba compiles must wait for
     # it, since an interpreter torn down under a running compile can crash.
@@ -275,35 +286,23 @@ def detect(points, params: Parameters = Parameters(),
             accepted[small] = last
         prog.stage(0.95, 1.0)
         features, accepted = refine(cache, features, accepted, prog)
-    filled = None
-    if not exact and params.gap_distance > 0:
-        detected = features
-        prog.tick()
-        features = fill_gaps(frame, detected, plain, spacing, params.gap_distance,
-                             params.gap_reach)
-        filled = np.flatnonzero(features & ~detected)
-    folds = None
+    fill = not exact and params.gap_distance > 0
+    detected = features
+    prog.tick()
+    features, source = _with_gaps(frame, detected, plain, spacing, params, fill)
+    fold_set = None
     fold_k = min(params.fold_k, n - 1)
     if projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
-        folds = fold_points(raw, tree, fold_k, params.fold_min_offset,
-                            params.fold_min_density_ratio, tick=prog.tick,
-                            workers=workers) & ~features
+        fold_set = fold_points(raw, tree, fold_k, params.fold_min_offset,
+                               params.fold_min_density_ratio, tick=prog.tick, workers=workers)
+    folds = None if fold_set is None else fold_set & ~features
+    if folds is not None:
         features = features | folds
-    prog.finish()
-
     ks = np.array([k for k, _ in levels], dtype=np.int16)
     sig = np.array([s for _, s in levels], dtype=np.float32)
     idx = accepted
-    source = everyone
-    if filled is not None and filled.size:
-        # A filled point takes the kind, angle and level of a detected one
-        # beside it on the line; it was never accepted itself.
-        donors = _fill_donors(filled, detected, plain)
-        features[filled[donors < 0]] = False
-        source = everyone.copy()
-        source[filled[donors >= 0]] = donors[donors >= 0]
     kind = np.where(features, cache.kind[idx[source], source], 0).astype(np.int8)
     angle = np.where(features, cache.angle[idx[source], source], 180.0).astype(np.float32)
     k_used = np.where(features, ks[idx[source]], 0).astype(np.int16)
@@ -316,9 +315,20 @@ def detect(points, params: Parameters = Parameters(),
         angle[folds] = 0.0
         k_used[folds] = fold_k
         sigma_used[folds] = sig[0]
+    swept = None
+    if tuning:
+        prog.reshare(1.0)
+        prog.stage(TUNED_SHARE, 1.0)
+        with_gaps = (lambda found: _with_gaps(frame, found, plain, spacing, params, fill))
+        swept = _sweep(frame, neighbours, spacing, first, floor, params, prog, workers,
+                       (features, kind, angle), with_gaps, fold_set)
+    prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
         k_used, sigma_used = k_used[copies], sigma_used[copies]
+        if swept is not None:
+            swept.mask, swept.kind, swept.angle = (swept.mask[copies], swept.kind[copies],
+                                                   swept.angle[copies])
     return DetectionResult(
         is_feature=features,
         kind=kind,
@@ -327,4 +337,82 @@ def detect(points, params: Parameters = Parameters(),
         sigma=sigma_used,
         seconds=time.perf_counter() - t0,
         params=params,
+        tuning=swept,
     )
+
+
+def _with_gaps(frame, detected, plain, spacing, params: Parameters, fill: bool):
+    """(features, source), (N,) each: ``detected`` with its lines' gaps
+    filled (core/detect/gap_fill.py) when ``fill``, and per point the
+    detected point whose kind, angle and level it takes (itself, or for a
+    filled point a detected one beside it on the line; a filled point
+    without one is dropped)."""
+    source = np.arange(len(detected))
+    if not fill:
+        return detected, source
+    features = fill_gaps(frame, detected, plain, spacing, params.gap_distance, params.gap_reach)
+    filled = np.flatnonzero(features & ~detected)
+    if filled.size:
+        donors = _fill_donors(filled, detected, plain)
+        features[filled[donors < 0]] = False
+        source[filled[donors >= 0]] = donors[donors >= 0]
+    return features, source
+
+
+def _sweep(frame, neighbours, spacing, first, floor, params: Parameters, prog: Progress,
+           workers, run, with_gaps, fold_set) -> Tuning:
+    """The run's answer at every σ of core/detect/tuning.py's grid.
+
+    first: the first pass's Classification (its ``flat`` holds at every σ);
+    run: the run's (features, kind, angle); with_gaps: the run's gap filling
+    of a set of detections, as :func:`_with_gaps`; fold_set: the fold test's
+    points (σ plays no part in it), or None.
+    """
+    sigmas = grid_sigmas(params.sigma)
+    centre = len(sigmas) // 2
+    floor_sigma = params.noise_factor * floor[params.k]
+    todo = np.flatnonzero(~first.flat)
+    n = len(frame)
+    tested: dict[float, tuple] = {}
+    features, kinds, angles = [], [], []
+    for g, s in enumerate(sigmas):
+        prog.tick(g / len(sigmas))
+        effective = max(float(s), floor_sigma)
+        if effective not in tested:
+            if effective == max(params.sigma, floor_sigma):
+                # The run's own σ, as the noise floor raised it.
+                found, kind, angle = first.is_feature, first.kind, first.angle
+            else:
+                r = classify_points(frame, neighbours, spacing, todo, params.k, effective,
+                                    params, prog, workers=workers)
+                found = np.zeros(n, dtype=bool)
+                kind = np.zeros(n, dtype=np.int8)
+                angle = np.full(n, 180.0, dtype=np.float32)
+                found[todo], kind[todo], angle[todo] = r.is_feature, r.kind, r.angle
+            tested[effective] = _level_answer(found, kind, angle, first, params, run,
+                                              with_gaps, fold_set)
+        f, k, a = tested[effective]
+        features.append(f)
+        kinds.append(k)
+        angles.append(a)
+    return pack(features, kinds, angles, centre, sigmas, params.sigma, params.method)
+
+
+def _level_answer(found, kind, angle, first, params: Parameters, run, with_gaps, fold_set):
+    """(features, kind, angle) at one grid σ from its first-pass test
+    (found, kind, angle). Global: the run's later steps as they are. Adaptive:
+    the run's features less the run's first-pass candidates that are no
+    candidates at this σ (core/detect/tuning.py)."""
+    run_features, run_kind, run_angle = run
+    if params.method == "adaptive":
+        features = run_features & ~(first.is_feature & ~found)
+        return features, run_kind, run_angle
+    features, source = with_gaps(found)
+    kind = np.where(features, kind[source], 0).astype(np.int8)
+    angle = np.where(features, angle[source], 180.0).astype(np.float32)
+    if fold_set is not None:
+        folds = fold_set & ~features
+        features = features | folds
+        kind[folds] = KIND_EDGE
+        angle[folds] = 0.0
+    return features, kind, angle

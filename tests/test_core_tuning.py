@@ -1,0 +1,99 @@
+"""Live tuning's stored answer (core/detect/tuning.py): what the Blender
+sliders re-derive the features from, without running the detector again."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from core import detect
+from core.detect.parameters import Parameters
+from core.detect.tuning import GRID, STEPS, Tuning, grid_sigmas
+from core.evaluation import shapes
+
+
+@pytest.fixture(scope="module")
+def noisy_box():
+    points, _ = shapes.random_box(4000, seed=3)
+    return shapes.jitter(points, 0.3, seed=3)
+
+
+@pytest.fixture(scope="module")
+def tuned_global(noisy_box):
+    params = Parameters(method="global", k=16)
+    return params, detect(noisy_box, params, tuning=True)
+
+
+def test_the_grid_runs_from_half_to_twice_the_run_sigma():
+    s = grid_sigmas(0.1)
+    assert len(s) == GRID == 2 * STEPS + 1
+    assert s[0] == pytest.approx(0.05) and s[-1] == pytest.approx(0.2)
+    assert s[STEPS] == pytest.approx(0.1)
+    assert np.all(np.diff(np.log(s)) == pytest.approx(np.log(2) / STEPS))
+
+
+def test_a_tuned_run_gives_the_same_flags_as_an_untuned_one(noisy_box, tuned_global):
+    params, tuned = tuned_global
+    plain = detect(noisy_box, params)
+    assert np.array_equal(tuned.is_feature, plain.is_feature)
+    assert plain.tuning is None
+    feature, kind, angle = tuned.tuning.live(params.sigma)
+    assert np.array_equal(feature, tuned.is_feature)
+    assert np.array_equal(kind, tuned.kind)
+    assert np.array_equal(angle, tuned.angle)
+
+
+@pytest.mark.parametrize("step", [-STEPS, -7, 4, STEPS])
+def test_global_at_a_grid_sigma_is_a_fresh_global_run_there(noisy_box, tuned_global, step):
+    params, tuned = tuned_global
+    s = float(grid_sigmas(params.sigma)[STEPS + step])
+    fresh = detect(noisy_box, dataclasses.replace(params, sigma=s))
+    feature, kind, _ = tuned.tuning.live(s)
+    assert fresh.is_feature.sum() > 50
+    assert np.array_equal(feature, fresh.is_feature)
+    # The kind is stored once, from the σ nearest the run's (tuning.pack).
+    assert np.all((kind > 0) == feature)
+
+
+def test_sigma_changes_the_answer(tuned_global):
+    """The sweep is no copy of the run: half and twice σ find other sets."""
+    params, tuned = tuned_global
+    low = tuned.tuning.live(params.sigma / 2)[0]
+    high = tuned.tuning.live(params.sigma * 2)[0]
+    assert not np.array_equal(low, high)
+
+
+def test_min_sharpness_keeps_what_turns_at_least_that_much_and_every_fold(tuned_global):
+    params, tuned = tuned_global
+    tuning = tuned.tuning
+    # A fold among the stored angles, to check that it survives any filter.
+    tuning = dataclasses.replace(tuning, angle=tuning.angle.copy())
+    some = np.flatnonzero(tuned.is_feature)[0]
+    tuning.angle[some] = 0.0
+    feature, _, angle = tuning.live(params.sigma, min_sharpness=80.0)
+    base, _, base_angle = tuning.live(params.sigma)
+    assert np.array_equal(feature, base & ((base_angle == 0) | (180 - base_angle >= 80.0)))
+    assert feature[some]
+    assert 0 < feature.sum() < base.sum()
+    assert np.all(angle[~feature] == 180.0)
+
+
+def test_the_stored_form_gives_the_same_answer(tuned_global):
+    params, tuned = tuned_global
+    t = tuned.tuning
+    back = Tuning.from_stored({k: v.copy() for k, v in t.attributes().items()}, dict(t.meta()))
+    for s in (0.04, 0.07, 0.1, 0.13, 0.3):
+        for a, b in zip(back.live(s, 20.0), t.live(s, 20.0), strict=True):
+            assert np.array_equal(a, b)
+    assert set(t.meta()) == {"tuning_sigmas", "tuning_sigma", "tuning_method"}
+    assert {v.dtype for v in t.attributes().values()} == {np.dtype(np.int32), np.dtype(np.int8),
+                                                          np.dtype(np.float32)}
+
+
+def test_adaptive_keeps_the_run_at_its_sigma_and_thins_above(noisy_box):
+    params = Parameters(k=16)
+    tuned = detect(noisy_box, params, tuning=True)
+    assert tuned.tuning.method == "adaptive"
+    assert np.array_equal(tuned.tuning.live(params.sigma)[0], tuned.is_feature)
+    high = tuned.tuning.live(2 * params.sigma)[0]
+    assert not (high & ~tuned.is_feature).any()
