@@ -1,7 +1,7 @@
 # Two entry points, both documented in the README:
 #   make demo   set up .venv and run the main job on a built-in example
 #   make test   set up .venv and run the whole test suite (ruff, pytest, then the Blender matrix)
-# and the parts: make extension (per-platform zips in dist/), make test-matrix,
+# and the parts: make extension (zips per platform and Blender range in dist/), make test-matrix,
 # make lint (ruff only), make test-unit (pytest only).
 # Downloads are cached under .cache/ (git-ignored), so a second run fetches nothing.
 

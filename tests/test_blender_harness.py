@@ -1,5 +1,5 @@
 """tools/blender_harness.py: a Blender process's temporary user folder (the
-installed add-on and its wheels, 0.5 GB in the per-platform zips) is gone
+installed add-on and its wheels, 0.4 GB from a linux_x64 zip) is gone
 once the process exits, and none is made once bpy is imported, when Blender
 would no longer use it."""
 

@@ -7,7 +7,7 @@ inside the wheel) builds and validates zips with plain Python. A zip is
 installed into the folder that ``BLENDER_USER_RESOURCES`` names, which bpy
 reads once, on its first import; so a process that installs calls
 ``use_temporary_resources`` first, then imports bpy, then ``install``. The
-folder holds the installed wheels (0.5 GB with scipy and numba): it is
+folder holds the installed wheels (0.4 GB with scipy and numba): it is
 removed at exit, after Blender's own exit handlers, which may still write
 there.
 
@@ -16,13 +16,17 @@ Import it as ``tools.blender_harness`` with the repo root on sys.path
 """
 
 import atexit
+import contextlib
 import importlib.util
+import io
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import tomllib
+import zipfile
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: The extension repository that ``install`` installs into: Blender's own
@@ -38,6 +42,13 @@ def manifest(source_dir: str = REPO) -> dict:
     """The parsed ``blender_manifest.toml`` of source_dir."""
     with open(os.path.join(source_dir, "blender_manifest.toml"), "rb") as f:
         return tomllib.load(f)
+
+
+def zip_manifest(path: str) -> dict:
+    """The parsed ``blender_manifest.toml`` inside a built zip: what Blender
+    reads when it installs it (the CLI puts it at the zip's top level)."""
+    with zipfile.ZipFile(path) as archive:
+        return tomllib.loads(archive.read("blender_manifest.toml").decode("utf-8"))
 
 
 #: The installed add-on's module: extensions load as bl_ext.<repository>.<id>.
@@ -68,14 +79,18 @@ def _run_cli(*args: str) -> str:
     return proc.stdout
 
 
-def build_zip(out_dir: str, source_dir: str = REPO, split_platforms: bool = False) -> list[str]:
+def build_zip(out_dir: str, source_dir: str = REPO, split_platforms: bool = False,
+              stem: str | None = None) -> list[str]:
     """Builds source_dir's extension with the CLI into out_dir; the zip paths:
-    ``<id>-<version>.zip``, or with split_platforms one per platform of the
-    manifest, in its order, ``<id>-<version>-<platform>.zip`` (linux_x64).
-    Zips of those names already in out_dir are replaced, never mistaken for
-    new ones. What the zips hold is the manifest's [build] business."""
+    ``<stem>.zip``, or with split_platforms one per platform of the manifest,
+    in its order, ``<stem>-<platform>.zip`` (linux_x64). The stem is
+    ``<id>-<version>`` unless given: the CLI's own name, or a longer one
+    that says more (which Blenders a zip is for). Zips of those names
+    already in out_dir are replaced, never mistaken for new ones. What the
+    zips hold is the manifest's [build] business."""
     info = manifest(source_dir)
-    stem = f"{info['id']}-{info['version']}"
+    named = stem is not None
+    stem = stem if named else f"{info['id']}-{info['version']}"
     names = ([f"{stem}-{p.replace('-', '_')}.zip" for p in info.get("platforms", ())]
              if split_platforms else [f"{stem}.zip"])
     paths = [os.path.join(out_dir, name) for name in names]
@@ -83,7 +98,10 @@ def build_zip(out_dir: str, source_dir: str = REPO, split_platforms: bool = Fals
     for path in paths:
         if os.path.exists(path):
             os.remove(path)
-    _run_cli("build", "--source-dir", source_dir, "--output-dir", out_dir,
+    # With --output-filepath the CLI appends -<platform> to that name when it splits.
+    where = (["--output-filepath", os.path.join(out_dir, f"{stem}.zip")] if named
+             else ["--output-dir", out_dir])
+    _run_cli("build", "--source-dir", source_dir, *where,
              *(["--split-platforms"] if split_platforms else []))
     missing = [os.path.basename(path) for path in paths if not os.path.exists(path)]
     if missing:
@@ -94,6 +112,17 @@ def build_zip(out_dir: str, source_dir: str = REPO, split_platforms: bool = Fals
 def validate_zip(path: str) -> None:
     """Blender's own checks of a built zip (manifest, wheels, layout)."""
     _run_cli("validate", path)
+
+
+def repository_listing(folder: str) -> list[dict]:
+    """The entries (one dict per zip: id, version, platforms, blender_version_min
+    and _max, python_versions) of the listing that Blender's CLI makes of
+    every zip in folder, as a static extensions repository serves it. It
+    refuses zips of one id and version whose platforms, Pythons and Blender
+    ranges overlap. Writes folder/index.json."""
+    _run_cli("server-generate", "--repo-dir", folder)
+    with open(os.path.join(folder, "index.json"), encoding="utf-8") as f:
+        return json.load(f)["data"]
 
 
 def use_temporary_resources(prefix: str) -> str:
@@ -114,18 +143,29 @@ def use_temporary_resources(prefix: str) -> str:
 def install(zip_path: str) -> str:
     """Installs the zip into the user_default repository and enables it, as a
     user's Blender does; returns the add-on's module name (ADDON_MODULE).
-    Refuses unless bpy's user folder is a temporary one that
-    ``use_temporary_resources`` set: never the machine's own Blender config."""
+    A zip that Blender refuses (say, one for other Blender versions) raises
+    HarnessError with the installer's own error lines: in a headless Blender
+    the operator still returns FINISHED and only prints them ("ERROR
+    sharp_features: This Blender version (4.2.23) doesn't meet the minimum
+    supported version (5.1.0)"). Refuses unless bpy's user folder is a
+    temporary one that ``use_temporary_resources`` set: never the machine's
+    own Blender config."""
     import bpy
     user = os.path.realpath(bpy.utils.resource_path("USER"))
     wanted = os.path.realpath(os.environ.get("BLENDER_USER_RESOURCES", os.sep))
     if user != wanted or not user.startswith(os.path.realpath(tempfile.gettempdir()) + os.sep):
         raise HarnessError(f"bpy's user folder is {user}, not a temporary one: "
                            "call use_temporary_resources() before importing bpy")
-    result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo=REPOSITORY,
-                                                      enable_on_install=True)
+    said = io.StringIO()
+    with contextlib.redirect_stdout(said):
+        result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo=REPOSITORY,
+                                                          enable_on_install=True)
+    # Passed on: the capture is for the error below, not to silence Blender.
+    sys.stdout.write(said.getvalue())
     if result != {"FINISHED"} or ADDON_MODULE not in bpy.context.preferences.addons:
-        raise HarnessError(f"{os.path.basename(zip_path)} did not install and enable ({result})")
+        errors = [line for line in said.getvalue().splitlines() if line.startswith(("ERROR", "FATAL_ERROR"))]
+        raise HarnessError(f"{os.path.basename(zip_path)} did not install and enable ({result})"
+                           + "".join(f"\n{line}" for line in errors))
     return ADDON_MODULE
 
 

@@ -1,22 +1,36 @@
-"""``make extension``: the per-platform extension zips, with scipy (and numba) bundled.
+"""``make extension``: the extension zips, one per platform and Blender range,
+with scipy (and numba) bundled.
 
 Blender ships numpy but not scipy, and nothing may be pip-installed at run
-time, so each zip carries the scipy wheels for its platform and for both
-Python versions that the supported Blenders embed (and numba with llvmlite
-for the compiled kernels, where the platform has them; see PYTHONS):
+time, so each zip carries the scipy wheels of its platform for the one
+Python that the Blenders of its range embed (and numba with llvmlite for
+the compiled kernels, where the platform has them; see PYTHONS and RANGES):
 
-- cp311 (Blender 4.2 LTS to 5.0): scipy 1.15.3, the newest scipy that still
-  imports against Blender 4.2's numpy 1.24.3 (scipy 1.16 needs numpy >= 1.25);
-- cp313 (Blender 5.1 and later): a current scipy built for numpy 2.
+- Blender 4.2 LTS to 5.0, Python 3.11: scipy 1.15.3, the newest scipy that
+  still imports against Blender 4.2's numpy 1.24.3 (scipy 1.16 needs numpy
+  >= 1.25); the manifest says ``blender_version_max = "5.1.0"``;
+- Blender 5.1 and later, Python 3.13: a current scipy built for numpy 2;
+  the manifest says ``blender_version_min = "5.1.0"``.
+
+One zip holding both Pythons' wheels would be twice the download for every
+user (191 MiB on linux_x64), so each range gets its own, and Blender's own
+version check refuses the zip of the other range. The zips are named
+``<id>-<version>-<range>-<platform>.zip``
+(``sharp_features-0.1.0-blender4.2-5.0-linux_x64.zip``,
+``sharp_features-0.1.0-blender5.1-linux_x64.zip``); id and version are the
+same in all: the extensions platform keeps several files of one version
+that differ by platform and Blender range.
 
 numpy itself is never bundled: Blender's own must be the one imported. The
 wheels are downloaded once into ``.cache/wheels`` (git-ignored); a second
-build downloads nothing. The wheel and platform lists go into a generated
-copy of ``blender_manifest.toml`` in a staging folder, so that no hand-kept
-list can drift from the wheels really shipped. Blender's own extension CLI
-(inside the bpy wheel; tools/blender_harness.py runs it) builds with
-``--split-platforms`` and validates every zip; then each zip is checked to
-hold exactly the wheels its platform needs and nothing of core/evaluation/.
+build downloads nothing. The wheel, platform and version lists go into a
+generated copy of ``blender_manifest.toml`` in a staging folder, so that no
+hand-kept list can drift from the wheels really shipped. Blender's own
+extension CLI (inside the bpy wheel; tools/blender_harness.py runs it)
+builds each range with ``--split-platforms`` and validates every zip; then
+each zip is checked to hold exactly the wheels its platform and Python need,
+its range in the manifest, nothing of core/evaluation/, and to be at most
+MAX_MIB.
 
 Usage: python tools/build_extension.py [--out dist] [--platform linux_x64 ...]
 """
@@ -24,17 +38,19 @@ Usage: python tools/build_extension.py [--out dist] [--platform linux_x64 ...]
 from __future__ import annotations
 
 import argparse
+import glob
 import os
 import re
 import shutil
 import subprocess
 import sys
 import zipfile
+from typing import NamedTuple
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from tools.blender_harness import HarnessError, build_zip, validate_zip  # noqa: E402
+from tools.blender_harness import HarnessError, build_zip, manifest, validate_zip, zip_manifest  # noqa: E402
 
 CACHE = os.path.join(REPO, ".cache", "wheels")
 STAGE = os.path.join(REPO, "build", "extension")
@@ -65,6 +81,30 @@ PLATFORMS = {
     "macos_x64": ("macosx_12_0_x86_64",),
 }
 PACKAGE_PARTS = ("__init__.py", "core", "operators", "ui")
+
+
+class Range(NamedTuple):
+    """The Blenders that one set of zips is for, and the Python they embed."""
+
+    #: In the zips' names: ``<id>-<version>-<label>-<platform>.zip``.
+    label: str
+    #: A key of PYTHONS: the only wheels that the zips carry.
+    python: str
+    #: The manifest's blender_version_min.
+    version_min: str
+    #: The manifest's blender_version_max, or None. Exclusive: Blender
+    #: refuses this version and later ones, so one range ends where the next
+    #: begins.
+    version_max: str | None
+
+
+#: One zip per platform for each; the first starts where blender_manifest.toml does.
+RANGES = (
+    Range("blender4.2-5.0", "3.11", "4.2.0", "5.1.0"),
+    Range("blender5.1", "3.13", "5.1.0", None),
+)
+#: The most a zip may weigh, in MiB: both Pythons in one zip weighed up to 191.
+MAX_MIB = 110
 
 
 def _cached_wheel(package: str, version: str, python: str, platform: str) -> str | None:
@@ -116,26 +156,31 @@ def _wheel(package: str, version: str, python: str, platform: str, required: boo
     return name
 
 
-def download_wheels(platforms: list[str]) -> dict[str, list[str]]:
-    """{platform: [wheel file names]} in CACHE, downloading what is missing."""
+def download_wheels(platforms: list[str], python: str) -> dict[str, list[str]]:
+    """{platform: [wheel file names]} in CACHE for one Python of PYTHONS,
+    downloading what is missing."""
     os.makedirs(CACHE, exist_ok=True)
     out: dict[str, list[str]] = {}
     for platform in platforms:
-        names = out.setdefault(platform, [])
-        for python, pins in PYTHONS.items():
-            found = {package: _wheel(package, version, python, platform, required)
-                     for package, version, required in pins}
-            if any(found[p] is None for p in TOGETHER):
-                for p in TOGETHER:
-                    found[p] = None
-            names.extend(name for name in found.values() if name is not None)
+        found = {package: _wheel(package, version, python, platform, required)
+                 for package, version, required in PYTHONS[python]}
+        if any(found[p] is None for p in TOGETHER):
+            for p in TOGETHER:
+                found[p] = None
+        out[platform] = [name for name in found.values() if name is not None]
     return out
 
 
-def _manifest_with(wheels: list[str], platforms: list[str]) -> str:
+def _manifest_with(wheels: list[str], platforms: list[str], blenders: Range) -> str:
     text = open(os.path.join(REPO, "blender_manifest.toml"), encoding="utf-8").read()
-    if re.search(r"^\s*(wheels|platforms)\s*=", text, re.M):
-        raise SystemExit("error: blender_manifest.toml must not list wheels or platforms by hand")
+    if re.search(r"^\s*(wheels|platforms|blender_version_max)\s*=", text, re.M):
+        raise SystemExit("error: blender_manifest.toml must not list wheels, platforms or "
+                         "blender_version_max by hand: RANGES in tools/build_extension.py has them")
+    versions = f'blender_version_min = "{blenders.version_min}"\n' + (
+        f'blender_version_max = "{blenders.version_max}"\n' if blenders.version_max else "")
+    text, count = re.subn(r"^blender_version_min\s*=.*\n", lambda _: versions, text, count=1, flags=re.M)
+    if count != 1:
+        raise SystemExit("error: blender_manifest.toml has no blender_version_min line")
     listing = ("\n# Generated by tools/build_extension.py: the bundled wheels.\n"
                "platforms = [" + ", ".join(f'"{p.replace("_", "-")}"' for p in platforms) + "]\n"
                "wheels = [\n" + "".join(f'  "./wheels/{w}",\n' for w in wheels) + "]\n")
@@ -144,7 +189,9 @@ def _manifest_with(wheels: list[str], platforms: list[str]) -> str:
     return head.rstrip("\n") + "\n" + listing + (sep + tail if sep else "")
 
 
-def stage(wheels_by_platform: dict[str, list[str]]) -> str:
+def stage(wheels_by_platform: dict[str, list[str]], blenders: Range) -> str:
+    """The staging folder: the add-on's parts, the wheels of every platform
+    of wheels_by_platform, and the manifest for this range that lists them."""
     shutil.rmtree(STAGE, ignore_errors=True)
     os.makedirs(os.path.join(STAGE, "wheels"))
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
@@ -158,41 +205,77 @@ def stage(wheels_by_platform: dict[str, list[str]]) -> str:
     for name in wheels:
         shutil.copy2(os.path.join(CACHE, name), os.path.join(STAGE, "wheels", name))
     with open(os.path.join(STAGE, "blender_manifest.toml"), "w", encoding="utf-8") as f:
-        f.write(_manifest_with(wheels, list(wheels_by_platform)))
+        f.write(_manifest_with(wheels, list(wheels_by_platform), blenders))
     return STAGE
 
 
+def zip_stem(blenders: Range) -> str:
+    """``<id>-<version>-<label>``: the zips of this range add ``-<platform>.zip``."""
+    info = manifest()
+    return f"{info['id']}-{info['version']}-{blenders.label}"
+
+
+def _problems(path: str, wheels: list[str], blenders: Range) -> list[str]:
+    """What is wrong with one built zip, given the wheels it must hold."""
+    names = zipfile.ZipFile(path).namelist()
+    inside = zip_manifest(path)
+    shipped = sorted(os.path.basename(n) for n in names if n.startswith("wheels/") and n.endswith(".whl"))
+    source = manifest()
+    problems = []
+    if shipped != sorted(wheels):
+        problems.append(f"holds {shipped}, not {sorted(wheels)}")
+    if any(os.path.basename(n).startswith("numpy") for n in names):
+        problems.append("bundles numpy")
+    if any(n.startswith("core/evaluation/") for n in names):
+        problems.append("ships core/evaluation/")
+    if (inside["id"], inside["version"]) != (source["id"], source["version"]):
+        problems.append(f"is {inside['id']} {inside['version']}, not {source['id']} {source['version']}")
+    said = (inside.get("blender_version_min"), inside.get("blender_version_max"))
+    if said != (blenders.version_min, blenders.version_max):
+        problems.append(f"is for Blender {said[0]} to {said[1]}, "
+                        f"not {blenders.version_min} to {blenders.version_max}")
+    if os.path.getsize(path) > MAX_MIB * 2 ** 20:
+        problems.append(f"weighs {os.path.getsize(path) / 2 ** 20:.1f} MiB, more than {MAX_MIB}")
+    return problems
+
+
 def build(out: str, platforms: list[str]) -> list[str]:
-    wheels = download_wheels(platforms)
-    staged = stage(wheels)
-    try:
-        # One zip per platform of the staged manifest, which lists them in platforms' order.
-        zips = build_zip(out, source_dir=staged, split_platforms=True)
-        for path in zips:
-            validate_zip(path)
-    except (FileNotFoundError, HarnessError) as exc:
-        raise SystemExit(f"error: {exc}") from None
-    finally:
-        # The staged copy holds every platform's wheels (0.5 GB): the zips are what is kept.
-        shutil.rmtree(staged, ignore_errors=True)
-    for platform, path in zip(platforms, zips, strict=True):
-        shipped = sorted(os.path.basename(n) for n in zipfile.ZipFile(path).namelist()
-                         if n.startswith("wheels/") and n.endswith(".whl"))
-        if shipped != sorted(wheels[platform]):
-            raise SystemExit(f"error: {os.path.basename(path)} holds {shipped}, "
-                             f"not {sorted(wheels[platform])}")
-        names = zipfile.ZipFile(path).namelist()
-        if any(os.path.basename(n).startswith("numpy") for n in names):
-            raise SystemExit(f"error: {os.path.basename(path)} bundles numpy")
-        if any(n.startswith("core/evaluation/") for n in names):
-            raise SystemExit(f"error: {os.path.basename(path)} ships core/evaluation/")
-        size = os.path.getsize(path) / 2 ** 20
-        print(f"{path}  {size:.1f} MiB  " + ", ".join(shipped))
-    return zips
+    """Builds, validates and checks every range's zips into out; their paths,
+    range by range, each in platforms' order. Zips of this id already in out
+    are removed first: one left from an older build (say, one zip for both
+    Pythons) would be mistaken for a current one."""
+    source_min = manifest().get("blender_version_min")
+    if source_min != RANGES[0].version_min:
+        raise SystemExit(f"error: blender_manifest.toml says blender_version_min = {source_min!r}, "
+                         f"but the first of RANGES starts at {RANGES[0].version_min!r}")
+    for old in glob.glob(os.path.join(out, f"{manifest()['id']}-*.zip")):
+        os.remove(old)
+    built = []
+    for blenders in RANGES:
+        wheels = download_wheels(platforms, blenders.python)
+        staged = stage(wheels, blenders)
+        try:
+            # One zip per platform of the staged manifest, which lists them in platforms' order.
+            zips = build_zip(out, source_dir=staged, split_platforms=True, stem=zip_stem(blenders))
+            for path in zips:
+                validate_zip(path)
+        except (FileNotFoundError, HarnessError) as exc:
+            raise SystemExit(f"error: {exc}") from None
+        finally:
+            # The staged copy holds every platform's wheels (0.3 GB): the zips are what is kept.
+            shutil.rmtree(staged, ignore_errors=True)
+        for platform, path in zip(platforms, zips, strict=True):
+            problems = _problems(path, wheels[platform], blenders)
+            if problems:
+                raise SystemExit(f"error: {os.path.basename(path)} " + "; ".join(problems))
+            size = os.path.getsize(path) / 2 ** 20
+            print(f"{path}  {size:.1f} MiB  " + ", ".join(sorted(wheels[platform])))
+        built.extend(zips)
+    return built
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description="Build the per-platform extension zips.")
+    parser = argparse.ArgumentParser(description="Build the extension zips, per platform and Blender range.")
     parser.add_argument("--out", default=os.path.join(REPO, "dist"))
     parser.add_argument("--platform", action="append", choices=sorted(PLATFORMS),
                         help="only these platforms (default: all four)")

@@ -3,15 +3,23 @@
 Run by tools/test_matrix.py with the python of a venv that holds one bpy and
 no scipy of its own, so that the zip's bundled wheel is the only scipy there:
 
-    python tools/matrix_check.py ZIP
+    python tools/matrix_check.py ZIP [--refuses OTHER_ZIP ...]
+
+First each OTHER_ZIP, one made for other Blender versions, must be refused
+by Blender's own version check, with a message that names the bound of the
+zip's manifest that leaves this Blender out, and leave nothing installed.
+Then ZIP is installed and run.
 
 Prints one JSON line: blender, python, numpy, scipy (as imported inside
-Blender), the scipy path, the detector's kernels (numba or numpy), the checks that failed, and seconds. Exit code 0
-when every check passed. Of the repo it imports only the Blender
-harness (tools/blender_harness.py), the test scenes (tests/blender_scenes.py)
-and core.evaluation.shapes, none of which needs scipy.
+Blender), the scipy path, the detector's kernels (numba or numpy), the zip,
+the refused zips with Blender's messages, the checks that failed, and
+seconds. Exit code 0 when every check passed. Of the repo it imports only
+the Blender harness (tools/blender_harness.py), the test scenes
+(tests/blender_scenes.py) and core.evaluation.shapes, none of which needs
+scipy.
 """
 
+import argparse
 import importlib
 import json
 import os
@@ -24,9 +32,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [REPO, os.path.join(REPO, "tests")]
 
 from tools.blender_harness import ADDON_MODULE as ADDON  # noqa: E402
-from tools.blender_harness import install, use_temporary_resources  # noqa: E402
+from tools.blender_harness import REPOSITORY, HarnessError, install, use_temporary_resources, zip_manifest  # noqa: E402
 
-# The installed extension and its wheels (0.5 GB), removed at exit.
+# The installed extension and its wheels (0.4 GB), removed at exit.
 RESOURCES = use_temporary_resources("sharp-features-matrix-")
 
 import bpy  # noqa: E402
@@ -41,11 +49,46 @@ def check(failures: list, ok: bool, what: str) -> None:
         failures.append(what)
 
 
-def run(zip_path: str) -> dict:
+def _version(text: str) -> tuple[int, ...]:
+    return tuple(int(part) for part in text.split("."))
+
+
+def refusal(failures: list, zip_path: str) -> dict:
+    """Installs a zip that this Blender must refuse; {zip, message}, the
+    message being the installer's error lines ('' when it was not refused)."""
+    name = os.path.basename(zip_path)
+    inside = zip_manifest(zip_path)
+    low, high = inside["blender_version_min"], inside.get("blender_version_max")
+    # The bound that leaves this Blender out: the message must name it.
+    if bpy.app.version < _version(low):
+        bound = low
+    elif high is not None and bpy.app.version >= _version(high):  # the maximum is exclusive
+        bound = high
+    else:
+        failures.append(f"{name} is for Blender {low} to {high or '...'}, so for this one too")
+        return {"zip": name, "message": ""}
+    try:
+        install(zip_path)
+        message = ""
+    except HarnessError as exc:
+        message = "\n".join(str(exc).splitlines()[1:])
+    check(failures, message != "", f"{name} refused, with a message")
+    check(failures, not message or f"({bound})" in message, f"{name}: the refusal names {bound}")
+    repository = next(r.directory for r in bpy.context.preferences.extensions.repos if r.module == REPOSITORY)
+    # The extension's folder, or the one it is unpacked into first (<id>@).
+    left = [n for n in os.listdir(repository) if n.startswith(inside["id"])] if os.path.isdir(repository) else []
+    check(failures, ADDON not in bpy.context.preferences.addons and not left,
+          f"{name}: nothing installed" + (f" (found {', '.join(left)})" if left else ""))
+    return {"zip": name, "message": message}
+
+
+def run(zip_path: str, refused: list[str]) -> dict:
     info = {"blender": bpy.app.version_string, "python": sys.version.split()[0],
-            "resources": RESOURCES}
+            "resources": RESOURCES, "zip": os.path.basename(zip_path)}
     failures: list[str] = []
     t0 = time.perf_counter()
+    # First: once this Blender's own zip is installed, "nothing installed" could not be told.
+    info["refused"] = [refusal(failures, path) for path in refused]
     names = zipfile.ZipFile(zip_path).namelist()
     # The add-on must run without what only the tests and benchmarks use.
     check(failures, not any(n.startswith("core/evaluation/") for n in names), "no core/evaluation/ in the zip")
@@ -115,8 +158,13 @@ def run(zip_path: str) -> dict:
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description="One Blender of the test matrix.")
+    parser.add_argument("zip", help="the zip made for this Blender: installed and run")
+    parser.add_argument("--refuses", action="append", default=[], metavar="ZIP",
+                        help="a zip for other Blender versions, which this one must refuse")
+    args = parser.parse_args()
     try:
-        info = run(sys.argv[1])
+        info = run(args.zip, args.refuses)
     except Exception as exc:  # report it in the table, as a failure
         info = {"blender": bpy.app.version_string, "python": sys.version.split()[0],
                 "resources": RESOURCES, "failures": [f"{type(exc).__name__}: {exc}"], "seconds": 0.0,
