@@ -136,3 +136,20 @@ def test_exact_share_is_the_same_on_either_path(monkeypatch):
         monkeypatch.setenv(kernels.ENV, "numpy")
         assert exact_share(frame, nbr, 20, 0.17, 1e-4) == fast
         monkeypatch.delenv(kernels.ENV)
+
+
+def test_live_tuning_flips_are_the_same_on_either_path(monkeypatch):
+    """The compiled dendrograms (numba_kernels.cluster_merges) and scipy's
+    average linkage give the same flips of every point over σ."""
+    points, _ = shapes.random_box(2500, seed=5)
+    points = shapes.jitter(points, 0.3, seed=5)
+    params = Parameters(method="global", k=16)
+    fast = detect(points, params, tuning=True).tuning
+    monkeypatch.setenv(kernels.ENV, "numpy")
+    slow = detect(points, params, tuning=True).tuning
+    monkeypatch.delenv(kernels.ENV)
+    assert len(fast.flips) > 50
+    assert np.array_equal(fast.base, slow.base)
+    assert np.array_equal(fast.points, slow.points)
+    assert np.array_equal(fast.offsets, slow.offsets)
+    np.testing.assert_allclose(fast.flips, slow.flips, rtol=1e-9)

@@ -8,7 +8,7 @@ import pytest
 
 from core import detect
 from core.detect.parameters import Parameters
-from core.detect.tuning import GRID, STEPS, Tuning, grid_sigmas
+from core.detect.tuning import PREFIX, RANGE, Tuning
 from core.evaluation import shapes
 
 
@@ -24,12 +24,13 @@ def tuned_global(noisy_box):
     return params, detect(noisy_box, params, tuning=True)
 
 
-def test_the_grid_runs_from_half_to_twice_the_run_sigma():
-    s = grid_sigmas(0.1)
-    assert len(s) == GRID == 2 * STEPS + 1
-    assert s[0] == pytest.approx(0.05) and s[-1] == pytest.approx(0.2)
-    assert s[STEPS] == pytest.approx(0.1)
-    assert np.all(np.diff(np.log(s)) == pytest.approx(np.log(2) / STEPS))
+def test_the_range_runs_from_half_to_twice_the_run_sigma(tuned_global):
+    params, tuned = tuned_global
+    t = tuned.tuning
+    assert (t.low, t.high) == (pytest.approx(params.sigma / RANGE), pytest.approx(params.sigma * RANGE))
+    assert RANGE == 2.0
+    assert np.all((t.flips > t.low) & (t.flips <= t.high))
+    assert len(t.flips) > 100
 
 
 def test_a_tuned_run_gives_the_same_flags_as_an_untuned_one(noisy_box, tuned_global):
@@ -43,16 +44,25 @@ def test_a_tuned_run_gives_the_same_flags_as_an_untuned_one(noisy_box, tuned_glo
     assert np.array_equal(angle, tuned.angle)
 
 
-@pytest.mark.parametrize("step", [-STEPS, -7, 4, STEPS])
-def test_global_at_a_grid_sigma_is_a_fresh_global_run_there(noisy_box, tuned_global, step):
+@pytest.mark.parametrize("s", [0.05, 0.0613, 0.0777, 0.0951, 0.1049, 0.1337, 0.1702, 0.2])
+def test_global_at_any_sigma_of_the_range_is_a_fresh_global_run_there(noisy_box, tuned_global,
+                                                                       s):
+    """Exactly, between any two σ: the stored flips are where the test's
+    answer changes, not samples of it."""
     params, tuned = tuned_global
-    s = float(grid_sigmas(params.sigma)[STEPS + step])
     fresh = detect(noisy_box, dataclasses.replace(params, sigma=s))
     feature, kind, _ = tuned.tuning.live(s)
     assert fresh.is_feature.sum() > 50
     assert np.array_equal(feature, fresh.is_feature)
-    # The kind is stored once, from the σ nearest the run's (tuning.pack).
+    # The kind is stored once, from the σ nearest the run's.
     assert np.all((kind > 0) == feature)
+
+
+def test_outside_the_range_the_answer_is_that_of_its_end(tuned_global):
+    params, tuned = tuned_global
+    t = tuned.tuning
+    assert np.array_equal(t.features(0.001), t.features(t.low))
+    assert np.array_equal(t.features(1.0), t.features(t.high))
 
 
 def test_sigma_changes_the_answer(tuned_global):
@@ -81,13 +91,19 @@ def test_min_sharpness_keeps_what_turns_at_least_that_much_and_every_fold(tuned_
 def test_the_stored_form_gives_the_same_answer(tuned_global):
     params, tuned = tuned_global
     t = tuned.tuning
-    back = Tuning.from_stored({k: v.copy() for k, v in t.attributes().items()}, dict(t.meta()))
+    back = Tuning.from_stored({k: v.copy() for k, v in t.attributes().items()},
+                              {k: v.copy() for k, v in t.arrays().items()}, dict(t.meta()))
     for s in (0.04, 0.07, 0.1, 0.13, 0.3):
         for a, b in zip(back.live(s, 20.0), t.live(s, 20.0), strict=True):
             assert np.array_equal(a, b)
-    assert set(t.meta()) == {"tuning_sigmas", "tuning_sigma", "tuning_method"}
-    assert {v.dtype for v in t.attributes().values()} == {np.dtype(np.int32), np.dtype(np.int8),
-                                                          np.dtype(np.float32)}
+    assert set(t.meta()) == {"tuning_range", "tuning_sigma", "tuning_method"}
+    assert {v.dtype for v in t.attributes().values()} == {np.dtype(np.int8), np.dtype(np.float32)}
+    broken = dict(t.arrays())
+    broken[PREFIX + "offsets"] = broken[PREFIX + "offsets"][:-1]
+    with pytest.raises(ValueError):
+        Tuning.from_stored(t.attributes(), broken, t.meta())
+    with pytest.raises(KeyError):
+        Tuning.from_stored({}, t.arrays(), t.meta())
 
 
 def test_adaptive_keeps_the_run_at_its_sigma_and_thins_above(noisy_box):
@@ -97,3 +113,13 @@ def test_adaptive_keeps_the_run_at_its_sigma_and_thins_above(noisy_box):
     assert np.array_equal(tuned.tuning.live(params.sigma)[0], tuned.is_feature)
     high = tuned.tuning.live(2 * params.sigma)[0]
     assert not (high & ~tuned.is_feature).any()
+
+
+def test_copies_of_a_point_get_its_answer(noisy_box):
+    """Stitched scans repeat points; each copy tunes as its original."""
+    params = Parameters(method="global", k=16)
+    doubled = np.concatenate([noisy_box, noisy_box[:500]])
+    tuned = detect(doubled, params, tuning=True).tuning
+    for s in (0.05, 0.08, 0.17):
+        f = tuned.features(s)
+        assert np.array_equal(f[len(noisy_box):], f[:500])

@@ -90,7 +90,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
                 flatness, result: Classification) -> None:
     """classify_points on which[start:stop], written into result's arrays."""
     start, stop = block
-    feat, kind, angle, flat = result.is_feature, result.kind, result.angle, result.flat
+    flat = result.flat
     sel = slice(start, stop)
     centres = which[sel]
     nbr = neighbours[centres, :k]
@@ -117,18 +117,38 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
                 return
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
     labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
+    out = np.arange(sel.start, sel.stop)[todo]
+    _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma, params, result,
+             progress)
+
+
+def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
+             params: Parameters, result: Classification, progress: Progress,
+             separations: np.ndarray | None = None) -> None:
+    """The cluster analysis (§3, Analysis) of B tested points from their
+    clusters: nbr (B, k) and centres (B,) as tested, lines and valid (B, n)
+    their Gauss maps, labels (B, n) the clusters at σ (a float, or (B,) one
+    per point); writes the features into result's arrays at ``out`` (B,).
+
+    separations (B, SEPARATIONS), when given, gets each point's angles
+    between its candidate faces' directions (radians, NaN for none): the
+    only values that σ is compared with once the clusters are fixed
+    (``edge_min_angle_factor``·σ and ``corner_min_angle_factor``·σ)."""
+    feat, kind, angle = result.is_feature, result.kind, result.angle
     # One cluster more than the maximum is kept, since the face test below
     # may still drop one.
     count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
                                               params.max_clusters + 1,
                                               params.min_cluster_relative)
-    out = np.arange(sel.start, sel.stop)[todo]
     if params.one_face_residual > 0:
         one = np.flatnonzero(count == 1)
         if one.size:
             progress.tick()
-            _one_face_split(points, nbr[one], centres[one], spacing, labels[one], valid[one],
-                            top[one], top_ok[one], out[one], k, sigma, params, result, progress)
+            split = _one_face_split(points, nbr[one], centres[one], spacing, labels[one],
+                                    valid[one], top[one], top_ok[one], out[one], k,
+                                    _rows(sigma, one), params, result, progress)
+            if separations is not None:
+                separations[one, 0] = split
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
     if not h.size:
         return
@@ -140,20 +160,48 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
     faces = top_ok[h] & face_members_ok(votes, 2)
     normals = face_normals(lines[h], valid[h], labels[h], top[h])
+    if separations is not None:
+        separations[h] = _pair_angles(normals)
     progress.tick()
     planes = face_planes(offsets, votes, faces, 2)
     faces, hit = _face_tests(offsets, votes, faces, normals, planes, spacing[centres[h]], params,
                              progress)
     n_faces = count[h] - (top_ok[h] & ~faces).sum(axis=1)
     hit &= (n_faces >= 2) & (n_faces <= params.max_clusters)
-    edge_faces, hit = _edge_faces(normals, faces, hit, sigma, params)
+    edge_faces, hit = _edge_faces(normals, faces, hit, _rows(sigma, h), params)
     progress.tick()
     if hit.any():
         g, found = _creases(offsets, normals, edge_faces, votes, hit, params)
         feat[out[h[g]]] = True
         angle[out[h[g]]] = found
-        distinct = distinct_faces(normals[g], faces[g], params.corner_min_angle_factor * sigma)
+        distinct = distinct_faces(normals[g], faces[g],
+                                  params.corner_min_angle_factor * _rows(sigma, h[g]))
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
+
+
+def _rows(sigma, which):
+    """σ of the points ``which``: the scalar itself, or its rows."""
+    return sigma if np.ndim(sigma) == 0 else sigma[which]
+
+
+#: Columns of the separations that _analyse reports: the pairs of the
+#: max_clusters + 1 candidate faces it keeps, at the default of 4.
+SEPARATIONS = 10
+
+
+def _pair_angles(normals: np.ndarray) -> np.ndarray:
+    """(B, SEPARATIONS) the angles (radians) between each pair of the B
+    points' m face directions (B, m, 3), as analysis.distinct_face_mask
+    measures them; NaN in the columns beyond the pairs."""
+    B, m, _ = normals.shape
+    out = np.full((B, max(SEPARATIONS, m * (m - 1) // 2)), np.nan)
+    col = 0
+    for b in range(1, m):
+        for a in range(b):
+            cos = np.abs(np.einsum("bd,bd->b", normals[:, a], normals[:, b]))
+            out[:, col] = np.arccos(np.clip(cos, 0.0, 1.0))
+            col += 1
+    return out
 
 
 def _face_tests(offsets, votes, faces, normals, planes, h, params: Parameters, progress):
@@ -199,7 +247,8 @@ def _creases(offsets, normals, edge_faces, votes, hit, params: Parameters):
 
 
 def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
-                    params: Parameters, result: Classification, progress: Progress) -> None:
+                    params: Parameters, result: Classification, progress: Progress
+                    ) -> np.ndarray:
     """The points whose Gauss map holds one face only, tested for a second
     face among the neighbours off that face's plane. Our addition, for
     irregular samples (``Parameters.one_face_residual``).
@@ -216,7 +265,9 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     three neighbours each, each with the other on one side, their line
     within ``max_edge_distance`` of the point, normals more than
     ``edge_min_angle_factor``·σ apart, and a dihedral angle below
-    ``max_dihedral_deg``. Writes into ``result`` at ``out``.
+    ``max_dihedral_deg``. Writes into ``result`` at ``out``; returns (B,)
+    the angle between the two faces' normals (radians), which σ is tested
+    against.
     """
     offsets = points[nbr] - points[centres][:, None, :]                     # (B, k, 3)
     votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k)
@@ -237,9 +288,10 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     # one cluster has no second cluster of lines to take one from.
     faces, hit = _face_tests(offsets, two, usable, normal, planes, h, params, progress)
     edge_faces, hit = _edge_faces(normal, faces, hit & faces.all(axis=1), sigma, params)
-    if not hit.any():
-        return
-    g, found = _creases(offsets, normal, edge_faces, two, hit, params)
-    result.is_feature[out[g]] = True
-    result.kind[out[g]] = KIND_EDGE
-    result.angle[out[g]] = found
+    separation = _pair_angles(normal)[:, 0]
+    if hit.any():
+        g, found = _creases(offsets, normal, edge_faces, two, hit, params)
+        result.is_feature[out[g]] = True
+        result.kind[out[g]] = KIND_EDGE
+        result.angle[out[g]] = found
+    return separation

@@ -25,17 +25,21 @@ from .adaptive import LevelCache, refine
 from .analysis import KIND_CORNER, KIND_EDGE
 from .classify import classify_points
 from .folds import fold_points
-from .gap_fill import fill_gaps
+from .gap_fill import MIN_SUPPORT, fill_gaps, fills
 from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame, strided_neighbours
 from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
-from .tuning import Tuning, grid_sigmas, pack
+from .sigma_sweep import first_pass_flips
+from .tuning import RANGE, Tuning
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
 
 #: The share of the progress bar of a run's usual steps when it sweeps σ for
 #: live tuning too.
 TUNED_SHARE = 0.3
+#: (point, σ) pairs per block of the gap filling's sweep: K neighbours' 3
+#: coordinates each, a few MiB.
+FILL_PAIRS = 16384
 
 
 @dataclass
@@ -319,16 +323,14 @@ def detect(points, params: Parameters = Parameters(),
     if tuning:
         prog.reshare(1.0)
         prog.stage(TUNED_SHARE, 1.0)
-        with_gaps = (lambda found: _with_gaps(frame, found, plain, spacing, params, fill))
         swept = _sweep(frame, neighbours, spacing, first, floor, params, prog, workers,
-                       (features, kind, angle), with_gaps, fold_set)
+                       (features, kind, angle), fill, plain, fold_set)
     prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
         k_used, sigma_used = k_used[copies], sigma_used[copies]
         if swept is not None:
-            swept.mask, swept.kind, swept.angle = (swept.mask[copies], swept.kind[copies],
-                                                   swept.angle[copies])
+            swept = swept.take(copies)
     return DetectionResult(
         is_feature=features,
         kind=kind,
@@ -360,59 +362,116 @@ def _with_gaps(frame, detected, plain, spacing, params: Parameters, fill: bool):
 
 
 def _sweep(frame, neighbours, spacing, first, floor, params: Parameters, prog: Progress,
-           workers, run, with_gaps, fold_set) -> Tuning:
-    """The run's answer at every σ of core/detect/tuning.py's grid.
+           workers, run, fill: bool, plain, fold_set) -> Tuning:
+    """The run's answer at every σ from σ/RANGE to σ·RANGE
+    (core/detect/tuning.py).
 
     first: the first pass's Classification (its ``flat`` holds at every σ);
-    run: the run's (features, kind, angle); with_gaps: the run's gap filling
-    of a set of detections, as :func:`_with_gaps`; fold_set: the fold test's
-    points (σ plays no part in it), or None.
+    run: the run's (features, kind, angle); fill: whether the run filled
+    gaps (on ``plain``, its plain kNN); fold_set: the fold test's points (σ
+    plays no part in it), or None.
     """
-    sigmas = grid_sigmas(params.sigma)
-    centre = len(sigmas) // 2
-    floor_sigma = params.noise_factor * floor[params.k]
-    todo = np.flatnonzero(~first.flat)
-    n = len(frame)
-    tested: dict[float, tuple] = {}
-    features, kinds, angles = [], [], []
-    for g, s in enumerate(sigmas):
-        prog.tick(g / len(sigmas))
-        effective = max(float(s), floor_sigma)
-        if effective not in tested:
-            if effective == max(params.sigma, floor_sigma):
-                # The run's own σ, as the noise floor raised it.
-                found, kind, angle = first.is_feature, first.kind, first.angle
-            else:
-                r = classify_points(frame, neighbours, spacing, todo, params.k, effective,
-                                    params, prog, workers=workers)
-                found = np.zeros(n, dtype=bool)
-                kind = np.zeros(n, dtype=np.int8)
-                angle = np.full(n, 180.0, dtype=np.float32)
-                found[todo], kind[todo], angle[todo] = r.is_feature, r.kind, r.angle
-            tested[effective] = _level_answer(found, kind, angle, first, params, run,
-                                              with_gaps, fold_set)
-        f, k, a = tested[effective]
-        features.append(f)
-        kinds.append(k)
-        angles.append(a)
-    return pack(features, kinds, angles, centre, sigmas, params.sigma, params.method)
-
-
-def _level_answer(found, kind, angle, first, params: Parameters, run, with_gaps, fold_set):
-    """(features, kind, angle) at one grid σ from its first-pass test
-    (found, kind, angle). Global: the run's later steps as they are. Adaptive:
-    the run's features less the run's first-pass candidates that are no
-    candidates at this σ (core/detect/tuning.py)."""
     run_features, run_kind, run_angle = run
+    # σ below the noise floor's is raised to it, as in a run (detect()).
+    floor_sigma = params.noise_factor * floor[params.k]
+    low = max(params.sigma / RANGE, floor_sigma)
+    high = max(params.sigma * RANGE, floor_sigma)
+    base = first.is_feature.copy()
+    kind, angle = first.kind.copy(), first.angle.copy()
+    point, at = np.zeros(0, dtype=np.int64), np.zeros(0)
+    todo = np.flatnonzero(~first.flat)
+    if high > low and todo.size:
+        flips = first_pass_flips(frame, neighbours, spacing, todo, params.k, low, high,
+                                 max(params.sigma, floor_sigma), params, prog, workers)
+        base[todo], kind[todo], angle[todo] = flips.start, flips.kind, flips.angle
+        point, at = todo[flips.point], flips.at
     if params.method == "adaptive":
-        features = run_features & ~(first.is_feature & ~found)
-        return features, run_kind, run_angle
-    features, source = with_gaps(found)
-    kind = np.where(features, kind[source], 0).astype(np.int8)
-    angle = np.where(features, angle[source], 180.0).astype(np.float32)
+        # The run's first-pass candidates follow their test; the rest of
+        # its features stay, and nothing else becomes one.
+        follow = run_features & first.is_feature
+        keep = np.isin(point, np.flatnonzero(follow))
+        base = np.where(follow, base, run_features)
+        return Tuning.from_flips(base, run_kind, run_angle, point[keep], at[keep], params.sigma,
+                                 params.method)
+    if fill:
+        base, point, at, kind, angle = _fill_flips(frame, plain, spacing, params, base, point,
+                                                   at, kind, angle, low, high)
     if fold_set is not None:
-        folds = fold_set & ~features
-        features = features | folds
-        kind[folds] = KIND_EDGE
-        angle[folds] = 0.0
-    return features, kind, angle
+        keep = ~fold_set[point]
+        point, at = point[keep], at[keep]
+        folds = fold_set & ~base
+        base = base | fold_set
+        kind[folds], angle[folds] = KIND_EDGE, 0.0
+    # The run's own kind and angle where it found a feature.
+    kind = np.where(run_features, run_kind, kind)
+    angle = np.where(run_features, run_angle, angle)
+    return Tuning.from_flips(base, kind, angle, point, at, params.sigma, params.method)
+
+
+def _state(base, point, at, offsets, low, high, who, sigma):
+    """(M,) the answer of points ``who`` at σ ``sigma`` (M,) from the
+    answer at ``low`` and the flips (``point``, ``at``) sorted by point and
+    σ, ``offsets`` (N + 1,) where each point's start."""
+    # One sorted key per flip: the point, and within it the σ as a fraction
+    # of the range, so that one search counts each point's flips up to σ.
+    width = max(high - low, 1e-12)
+    keys = 2.0 * point + (at - low) / width
+    asked = 2.0 * who + (sigma - low) / width
+    passed = np.searchsorted(keys, asked, side="right") - offsets[who]
+    return base[who] ^ (passed % 2 == 1)
+
+
+def _fill_flips(frame, plain, spacing, params: Parameters, base, point, at, kind, angle,
+                low, high):
+    """The first pass's flips turned into those of the gap-filled answer
+    (core/detect/gap_fill.py): a point that may be filled is tested at the
+    range's start and at every flip of its own and of its neighbours, the
+    only σ where its answer can change. Returns (base, point, at, kind,
+    angle), a filled point taking the kind and angle of its first
+    neighbour that is ever a feature."""
+    n = len(frame)
+    order = np.lexsort((at, point))
+    point, at = point[order], at[order]
+    count = np.bincount(point, minlength=n)
+    offsets = np.concatenate([[0], np.cumsum(count)])
+    ever = base.copy()
+    ever[point] = True
+    always = base & (count == 0)
+    q = np.flatnonzero(~always & (ever[plain].sum(axis=1) >= MIN_SUPPORT))
+    if not q.size:
+        return base, point, at, kind, angle
+    K = plain.shape[1]
+    members = np.concatenate([q[:, None], plain[q]], axis=1)             # (Q, K+1)
+    c = count[members].ravel()
+    owner = np.repeat(np.repeat(np.arange(len(q)), K + 1), c)
+    first = np.repeat(offsets[members.ravel()], c)
+    within = np.arange(len(owner)) - np.repeat(np.cumsum(c) - c, c)
+    ask_q = np.concatenate([np.arange(len(q)), owner])
+    ask_at = np.concatenate([np.full(len(q), low), at[first + within]])
+    ask_at = np.minimum(ask_at, high)
+    pairs = np.unique(np.stack([ask_q.astype(np.float64), ask_at], axis=1), axis=0)
+    ask_q, ask_at = pairs[:, 0].astype(np.int64), pairs[:, 1]
+    final = np.empty(len(ask_q), dtype=bool)
+    for a in range(0, len(ask_q), FILL_PAIRS):
+        r = slice(a, a + FILL_PAIRS)
+        who, sigma = q[ask_q[r]], ask_at[r]
+        own = _state(base, point, at, offsets, low, high, who, sigma)
+        nb = plain[who]
+        detected = _state(base, point, at, offsets, low, high, nb.ravel(),
+                          np.repeat(sigma, K)).reshape(nb.shape)
+        final[r] = own | fills(frame, who, nb, detected, spacing, params.gap_distance,
+                               params.gap_reach)
+    # The filled answer of each q from the range's start, flip by flip.
+    start = np.r_[True, ask_q[1:] != ask_q[:-1]]
+    changed = ~start & (final != np.r_[False, final[:-1]])
+    new_base = base.copy()
+    new_base[q[ask_q[start]]] = final[start]
+    taken = np.isin(point, q)
+    point = np.concatenate([point[~taken], q[ask_q[changed]]])
+    at = np.concatenate([at[~taken], ask_at[changed]])
+    # A filled point's kind and angle: its first neighbour's that is ever a feature.
+    filled = q[~ever[q]]
+    donor = plain[filled][np.arange(len(filled)), np.argmax(ever[plain[filled]], axis=1)]
+    kind, angle = kind.copy(), angle.copy()
+    kind[filled], angle[filled] = kind[donor], angle[donor]
+    return new_base, point, at, kind, angle

@@ -48,10 +48,21 @@ def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
     q = np.flatnonzero(~out & (out[neighbours].sum(axis=1) >= MIN_SUPPORT))
     if not q.size:
         return out
-    nb = neighbours[q]
-    m = out[nb].astype(np.float64)                                       # (Q, K)
+    out[q[fills(points, q, neighbours[q], out[neighbours[q]], spacing, distance, reach)]] = True
+    return out
+
+
+def fills(points: np.ndarray, q: np.ndarray, nb: np.ndarray, detected: np.ndarray,
+          spacing: np.ndarray, distance: float, reach: float) -> np.ndarray:
+    """(Q,) bool: whether each point q (Q,), not detected itself, is taken
+    by :func:`fill_gaps` when its neighbours nb (Q, K) are detected where
+    ``detected`` (Q, K) says; for the live-tuning sweep, which asks this of
+    many detected sets (core/detect/detector.py)."""
+    m = detected.astype(np.float64)                                       # (Q, K)
     pos = points[nb]
     count = m.sum(axis=1)
+    enough = count >= MIN_SUPPORT
+    count = np.maximum(count, 1.0)
     centre = np.einsum("qk,qkd->qd", m, pos) / count[:, None]
     centred = (pos - centre[:, None, :]) * m[:, :, None]
     var, vec = np.linalg.eigh(np.einsum("qki,qkj->qij", centred, centred) / count[:, None, None])
@@ -65,6 +76,4 @@ def fill_gaps(points: np.ndarray, features: np.ndarray, neighbours: np.ndarray,
     hi = np.where(m > 0, ts, -np.inf).max(axis=1)
     gap = np.where(m > 0, np.linalg.norm(pos - points[q][:, None, :], axis=2), np.inf)
     near = gap.min(axis=1) <= reach * spacing[q]
-    add = q[near & line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])]
-    out[add] = True
-    return out
+    return enough & near & line_like & (along > lo) & (along < hi) & (off <= distance * spacing[q])

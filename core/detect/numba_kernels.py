@@ -160,12 +160,15 @@ def _find(parent, a):
 
 
 @njit
-def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root):
+def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root, merged):
     """Average linkage cut at σ (eq. 4) of the lines ``members[:size]``,
     by the nearest-neighbour chain; root[i] gets the smallest member of
     member i's cluster. Reciprocal nearest neighbours further apart than
     σ leave: nothing joins them within σ any more (Lance–Williams for
-    average linkage never goes below the smaller of two distances)."""
+    average linkage never goes below the smaller of two distances).
+    merged (size, 3): row j gets the j-th merge (the two clusters' smallest
+    members, as indices into ``members``, and its height); returns their
+    count."""
     for a in range(size):
         ia = members[a]
         D[a, a] = np.inf
@@ -181,6 +184,7 @@ def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root
         root[a] = a
     left = size
     top = 0
+    count = 0
     while left > 1:
         if top == 0:
             for s in range(size):
@@ -221,12 +225,65 @@ def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root
         weight[x] = wx + wy
         active[y] = False
         root[y] = x
+        merged[count, 0] = x
+        merged[count, 1] = y
+        merged[count, 2] = best
+        count += 1
         left -= 1
     for i in range(size):
         r = i
         while root[r] != r:
             r = root[r]
         root[i] = r
+    return count
+
+
+@njit
+def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
+                members, edge_count):
+    """The connected components of point b's valid lines under the graph
+    joining lines whose |cos| >= limit: members[start[r]:start[r] +
+    comp_size[r]] are component r's lines in line order, edge_count[r] its
+    edges (a clique has s(s-1)/2)."""
+    n = valid.shape[1]
+    for t in range(n):
+        parent[t] = t
+        edges[t] = 0
+        comp_size[t] = 0
+    for s in range(n):
+        if not valid[b, s]:
+            continue
+        for t in range(s + 1, n):
+            if not valid[b, t]:
+                continue
+            c = abs(lines[b, s, 0] * lines[b, t, 0] + lines[b, s, 1] * lines[b, t, 1]
+                    + lines[b, s, 2] * lines[b, t, 2])
+            if c >= limit:
+                rs, rt = _find(parent, s), _find(parent, t)
+                if rs != rt:
+                    if rs < rt:
+                        parent[rt] = rs
+                    else:
+                        parent[rs] = rt
+                edges[s] += 1
+    for t in range(n):
+        if valid[b, t]:
+            comp_of[t] = _find(parent, t)
+            comp_size[comp_of[t]] += 1
+    total = 0
+    for t in range(n):
+        start[t] = total
+        total += comp_size[t]
+        fill[t] = start[t]
+    start[n] = total
+    for t in range(n):
+        edge_count[t] = 0
+    for t in range(n):
+        if valid[b, t]:
+            r = comp_of[t]
+            members[fill[r]] = t
+            fill[r] += 1
+            edge_count[r] += edges[t]
 
 
 @njit
@@ -252,49 +309,14 @@ def cluster_labels(lines, valid, sigma, out):
     active = np.empty(n, dtype=np.bool_)
     chain = np.empty(n, dtype=np.int64)
     root = np.empty(n, dtype=np.int64)
+    merged = np.empty((n, 3))
     for b in range(B):
         # Pairs within σ: cos >= cos σ, with the same slack as the numpy path.
         limit = math.cos(min(sigma[b], math.pi / 2)) - COSINE_SLACK
-        for t in range(n):
-            parent[t] = t
-            edges[t] = 0
-            comp_size[t] = 0
-        for s in range(n):
-            if not valid[b, s]:
-                continue
-            for t in range(s + 1, n):
-                if not valid[b, t]:
-                    continue
-                c = abs(lines[b, s, 0] * lines[b, t, 0] + lines[b, s, 1] * lines[b, t, 1]
-                        + lines[b, s, 2] * lines[b, t, 2])
-                if c >= limit:
-                    rs, rt = _find(parent, s), _find(parent, t)
-                    if rs != rt:
-                        if rs < rt:
-                            parent[rt] = rs
-                        else:
-                            parent[rs] = rt
-                    edges[s] += 1
-        # Components by root, their members in line order.
-        for t in range(n):
-            if valid[b, t]:
-                comp_of[t] = _find(parent, t)
-                comp_size[comp_of[t]] += 1
-        total = 0
-        for t in range(n):
-            start[t] = total
-            total += comp_size[t]
-            fill[t] = start[t]
-        start[n] = total
-        for t in range(n):
-            edge_count[t] = 0
+        _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
+                    members, edge_count)
         for t in range(n):
             out[b, t] = -1
-            if valid[b, t]:
-                r = comp_of[t]
-                members[fill[r]] = t
-                fill[r] += 1
-                edge_count[r] += edges[t]
         for r in range(n):
             s = comp_size[r]
             if s == 0:
@@ -305,9 +327,78 @@ def cluster_labels(lines, valid, sigma, out):
                     out[b, members[q]] = first
                 continue
             _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma[b], D, weight,
-                             active, chain, root)
+                             active, chain, root, merged)
             for q in range(s):
                 out[b, members[start[r] + q]] = members[start[r] + root[q]]
+
+
+@njit
+def cluster_merges(lines, valid, low, sigma, base, mx, my, mh, count, first):
+    """Every merge of height at most sigma of each point's average-linkage
+    dendrogram (the clustering of cluster_labels), lowest first: merge j of
+    point b joins the clusters labelled mx[b, j] and my[b, j] (each its
+    smallest line, mx the smaller) at height mh[b, j]; count[b] merges, of
+    which the first first[b] are at most ``low``, and base[b] the labels
+    cut there (-1 for invalid lines). Average linkage is reducible, so its
+    clusters cut at any σ up to sigma are those of the merges up to σ: one
+    dendrogram gives every cut."""
+    B, n = valid.shape
+    parent = np.empty(n, dtype=np.int64)
+    edges = np.empty(n, dtype=np.int64)
+    members = np.empty(n, dtype=np.int64)
+    comp_size = np.empty(n, dtype=np.int64)
+    start = np.empty(n + 1, dtype=np.int64)
+    fill = np.empty(n, dtype=np.int64)
+    comp_of = np.empty(n, dtype=np.int64)
+    edge_count = np.empty(n, dtype=np.int64)
+    D = np.empty((n, n))
+    weight = np.empty(n)
+    active = np.empty(n, dtype=np.bool_)
+    chain = np.empty(n, dtype=np.int64)
+    root = np.empty(n, dtype=np.int64)
+    merged = np.empty((n, 3))
+    ax = np.empty(n, dtype=np.int64)
+    ay = np.empty(n, dtype=np.int64)
+    ah = np.empty(n)
+    for b in range(B):
+        limit = math.cos(min(sigma, math.pi / 2)) - COSINE_SLACK
+        _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
+                    members, edge_count)
+        m = 0
+        for r in range(n):
+            s = comp_size[r]
+            if s < 2:
+                continue
+            got = _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma, D,
+                                   weight, active, chain, root, merged)
+            for j in range(got):
+                ax[m] = members[start[r] + int(merged[j, 0])]
+                ay[m] = members[start[r] + int(merged[j, 1])]
+                ah[m] = merged[j, 2]
+                m += 1
+        order = np.argsort(ah[:m], kind="mergesort")
+        # In height order, a merge's clusters are labelled by their smallest
+        # lines as of then: resolve each recorded pair through the merges
+        # before it.
+        for t in range(n):
+            parent[t] = t
+        first[b] = m
+        for j in range(m):
+            if ah[order[j]] > low and first[b] == m:
+                first[b] = j
+                for t in range(n):
+                    base[b, t] = _find(parent, t) if valid[b, t] else -1
+            x, y = _find(parent, ax[order[j]]), _find(parent, ay[order[j]])
+            if y < x:
+                x, y = y, x
+            parent[y] = x
+            mx[b, j] = x
+            my[b, j] = y
+            mh[b, j] = ah[order[j]]
+        if first[b] == m:
+            for t in range(n):
+                base[b, t] = _find(parent, t) if valid[b, t] else -1
+        count[b] = m
 
 
 @njit

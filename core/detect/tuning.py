@@ -1,29 +1,34 @@
-"""Live tuning (issue 19): the detector's answer over a range of σ, kept with
-the run, so that a slider re-derives the features without running again.
+"""Live tuning (issue 19): the detector's answer at every σ of a range,
+kept with the run, so that a slider re-derives the features without running
+again.
 
-A run with ``tuning=True`` (core/detect/detector.py) also tests its cloud at
-every σ of a grid around the run's σ (the paper's sensitivity, §3
-Clustering and §4.2): ``GRID`` values spaced by the factor ``2^(1/STEPS)``
-from σ/2 to 2σ, with the run's σ at the centre. Only what σ changes is
-tested again: the flatness test does not read σ (§3, Flatness), so the flat
-points are flat at every σ, and the clustering and cluster analysis run on
-the other points only. At each grid σ the run's later steps follow as in a
-run of its own (gap filling, folds).
+A run with ``tuning=True`` (core/detect/detector.py) also finds, for every
+point, the σ values from σ/2 to 2σ (``RANGE`` times the run's σ on each
+side; σ the paper's sensitivity, §3 Clustering and §4.2) at which its
+answer flips. Only what σ changes is tested again: the flatness test does
+not read σ (§3, Flatness), so flat points stay flat; the others' first-pass
+test is followed exactly over the range (core/detect/sigma_sweep.py), and
+the run's later steps are followed from it:
 
-What is stored, per point (N):
+- method "global": the gap filling of core/detect/gap_fill.py, whose
+  answer for a point changes only where one of its own or its neighbours'
+  answers does, and the folds (which σ does not enter). At any σ of the
+  range the stored answer is exactly a fresh global run's there.
+- method "adaptive": the refinement (§4.3) is not run again. A run's
+  feature that was a first-pass candidate stays a feature while it is a
+  first-pass candidate at the slider's σ; the run's other features (kept
+  at k_min, gap-filled, folds) stay. So the slider thins the run's
+  features towards larger σ and gives them back towards smaller, never
+  adding a point the refinement did not accept (docs/method.md, Live
+  tuning, measures how near that comes to a fresh adaptive run at σ).
 
-- ``mask`` (int32): bit g set where the point is a feature at ``sigmas[g]``;
-- ``kind`` (int8, 1 edge, 2 corner) and ``angle`` (float32, degrees, 0 on
-  a fold): the run's where the run found a feature, else those of the grid
-  σ nearest the run's at which the point is one; 0 and 180 where it is none
-  at any.
-
-A slider value s takes the grid σ nearest to it in ratio (at most a factor
-2^(1/(2·STEPS)) = 1.023 away); outside the grid, its end. Method "global"
-at a grid σ is exactly a fresh global run at that σ. Method "adaptive"
-refines each σ's candidates as a run does (§4.3) at only the run's (k, σ)
-schedule: the slider moves the first pass (which points are candidates)
-and keeps the refinement's verdicts (docs/method.md, Live tuning).
+What is stored, per point (N): ``base`` the answer at the range's low end;
+``kind`` and ``angle``, the run's where the run found a feature, else those
+of the tested σ nearest the run's where the point is one (0 and 180 where
+it never is). Beside them, variable in length: ``points`` (P,) the points
+whose answer flips, ``offsets`` (P + 1,) and ``flips`` (T,) the σ values
+(radians, ascending per point) where each flips: the answer at s is
+``base`` flipped once per flip at or below s.
 """
 
 from __future__ import annotations
@@ -32,55 +37,105 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Grid values on each side of the run's σ, and per doubling of σ.
-STEPS = 15
-GRID = 2 * STEPS + 1
-#: The prefix of the stored point attributes' names.
-ATTRIBUTE_PREFIX = "sharp_tuning_"
-
-
-def grid_sigmas(sigma: float) -> np.ndarray:
-    """(GRID,) σ · 2^(j/STEPS) for j = -STEPS … STEPS: σ/2 to 2σ, ascending."""
-    return sigma * 2.0 ** (np.arange(-STEPS, STEPS + 1) / STEPS)
+#: The range of σ, as a factor of the run's on either side.
+RANGE = 2.0
+#: The prefix of the stored arrays' names.
+PREFIX = "sharp_tuning_"
 
 
 @dataclass
 class Tuning:
-    """The stored answer over the grid (see the module docstring).
+    """The stored answer over [low, high] (see the module docstring).
 
-    sigmas: (G,) float64 radians, ascending; sigma: the run's σ (the centre);
-    method: the run's; mask (N,) int32; kind (N,) int8; angle (N,) float32.
+    low, high, sigma: radians (sigma the run's); method: the run's;
+    base (N,) bool; kind (N,) int8; angle (N,) float32; points (P,) int32;
+    offsets (P + 1,) int32; flips (T,) float64.
     """
-    sigmas: np.ndarray
+    low: float
+    high: float
     sigma: float
     method: str
-    mask: np.ndarray
+    base: np.ndarray
     kind: np.ndarray
     angle: np.ndarray
+    points: np.ndarray
+    offsets: np.ndarray
+    flips: np.ndarray
+
+    @classmethod
+    def from_flips(cls, base, kind, angle, point, at, sigma: float, method: str) -> "Tuning":
+        """From the flips as (T,) pairs ``point`` and ``at`` in any order."""
+        order = np.lexsort((at, point))
+        point, at = np.asarray(point)[order], np.asarray(at, dtype=np.float64)[order]
+        points, counts = np.unique(point, return_counts=True)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        return cls(low=sigma / RANGE, high=sigma * RANGE, sigma=float(sigma), method=method,
+                   base=np.asarray(base, dtype=bool), kind=np.asarray(kind, dtype=np.int8),
+                   angle=np.asarray(angle, dtype=np.float32), points=points.astype(np.int32),
+                   offsets=offsets, flips=at)
+
+    def take(self, index: np.ndarray) -> "Tuning":
+        """The answer of points ``index`` (M,): copies of points get theirs."""
+        index = np.asarray(index)
+        count = np.zeros(len(self.base), dtype=np.int64)
+        count[self.points] = np.diff(self.offsets)
+        start = np.zeros(len(self.base), dtype=np.int64)
+        start[self.points] = self.offsets[:-1]
+        mine = np.flatnonzero(count[index] > 0)
+        c = count[index[mine]]
+        rows = np.repeat(mine, c)
+        first = np.repeat(start[index[mine]], c)
+        within = np.arange(len(rows)) - np.repeat(np.cumsum(c) - c, c)
+        return Tuning.from_flips(self.base[index], self.kind[index], self.angle[index], rows,
+                                 self.flips[first + within], self.sigma, self.method)
 
     def attributes(self) -> dict[str, np.ndarray]:
-        """The per-point arrays to store, by attribute name."""
-        return {ATTRIBUTE_PREFIX + "mask": self.mask, ATTRIBUTE_PREFIX + "kind": self.kind,
-                ATTRIBUTE_PREFIX + "angle": self.angle}
+        """The per-point arrays to store (N each), by name."""
+        return {PREFIX + "base": self.base.astype(np.int8), PREFIX + "kind": self.kind,
+                PREFIX + "angle": self.angle}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of other lengths to store, by name."""
+        return {PREFIX + "points": self.points, PREFIX + "offsets": self.offsets,
+                PREFIX + "flips": self.flips}
 
     def meta(self) -> dict:
-        """The run-wide values to store beside them (plain floats and strings)."""
-        return {"tuning_sigmas": [float(s) for s in self.sigmas],
+        """The run-wide values to store (plain floats and strings)."""
+        return {"tuning_range": [float(self.low), float(self.high)],
                 "tuning_sigma": float(self.sigma), "tuning_method": self.method}
 
     @classmethod
-    def from_stored(cls, attributes: dict, meta: dict) -> "Tuning":
-        """The inverse of :meth:`attributes` and :meth:`meta`; KeyError if any is missing."""
-        return cls(sigmas=np.asarray(meta["tuning_sigmas"], dtype=np.float64),
-                   sigma=float(meta["tuning_sigma"]), method=str(meta["tuning_method"]),
-                   mask=np.asarray(attributes[ATTRIBUTE_PREFIX + "mask"], dtype=np.int32),
-                   kind=np.asarray(attributes[ATTRIBUTE_PREFIX + "kind"], dtype=np.int8),
-                   angle=np.asarray(attributes[ATTRIBUTE_PREFIX + "angle"], dtype=np.float32))
+    def from_stored(cls, attributes: dict, arrays: dict, meta: dict) -> "Tuning":
+        """The inverse of attributes(), arrays() and meta(); KeyError when
+        one is missing, ValueError when their sizes disagree."""
+        low, high = (float(v) for v in meta["tuning_range"])
+        out = cls(low=low, high=high, sigma=float(meta["tuning_sigma"]),
+                  method=str(meta["tuning_method"]),
+                  base=np.asarray(attributes[PREFIX + "base"]).astype(bool),
+                  kind=np.asarray(attributes[PREFIX + "kind"], dtype=np.int8),
+                  angle=np.asarray(attributes[PREFIX + "angle"], dtype=np.float32),
+                  points=np.asarray(arrays[PREFIX + "points"], dtype=np.int32),
+                  offsets=np.asarray(arrays[PREFIX + "offsets"], dtype=np.int32),
+                  flips=np.asarray(arrays[PREFIX + "flips"], dtype=np.float64))
+        n = len(out.base)
+        if (len(out.kind) != n or len(out.angle) != n or len(out.offsets) != len(out.points) + 1
+                or out.offsets[-1] != len(out.flips)
+                or (len(out.points) and (out.points.min() < 0 or out.points.max() >= n))):
+            raise ValueError("the stored live-tuning arrays do not fit together")
+        return out
 
-    def level(self, sensitivity: float) -> int:
-        """The grid index whose σ is nearest to ``sensitivity`` in ratio."""
-        s = max(float(sensitivity), 1e-12)
-        return int(np.argmin(np.abs(np.log(self.sigmas) - np.log(s))))
+    def clamped(self, sensitivity: float) -> float:
+        """The σ the answer is taken at: ``sensitivity`` within [low, high]."""
+        return min(max(float(sensitivity), self.low), self.high)
+
+    def features(self, sensitivity: float) -> np.ndarray:
+        """(N,) bool: the answer at σ = ``sensitivity`` (radians, clamped)."""
+        s = self.clamped(sensitivity)
+        passed = np.concatenate([[0], np.cumsum(self.flips <= s)])
+        odd = (passed[self.offsets[1:]] - passed[self.offsets[:-1]]) % 2 == 1
+        out = self.base.copy()
+        out[self.points[odd]] ^= True
+        return out
 
     def live(self, sensitivity: float, min_sharpness: float = 0.0
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -88,32 +143,9 @@ class Tuning:
         (radians), keeping only the features whose faces turn by at least
         ``min_sharpness`` degrees (180 − angle, as Blender's Sharpness
         measures it); folds (angle 0) are always kept."""
-        bit = np.int32(1) << np.int32(self.level(sensitivity))
-        feature = (self.mask & bit) != 0
+        feature = self.features(sensitivity)
         if min_sharpness > 0:
             feature &= (self.angle == 0.0) | (180.0 - self.angle >= min_sharpness)
         kind = np.where(feature, self.kind, 0).astype(np.int8)
         angle = np.where(feature, self.angle, 180.0).astype(np.float32)
         return feature, kind, angle
-
-
-def pack(features: list[np.ndarray], kinds: list[np.ndarray], angles: list[np.ndarray],
-         centre: int, sigmas: np.ndarray, sigma: float, method: str) -> Tuning:
-    """A Tuning from the per-level answers (G lists of (N,) arrays); each
-    point's kind and angle are those of the level nearest ``centre`` at
-    which it is a feature."""
-    n = len(features[0])
-    mask = np.zeros(n, dtype=np.int32)
-    for g, f in enumerate(features):
-        mask |= np.where(f, np.int32(1) << np.int32(g), np.int32(0)).astype(np.int32)
-    kind = np.zeros(n, dtype=np.int8)
-    angle = np.full(n, 180.0, dtype=np.float32)
-    done = np.zeros(n, dtype=bool)
-    # Nearest the centre first, the lower side before the upper on a tie.
-    for g in sorted(range(len(features)), key=lambda g: (abs(g - centre), g)):
-        take = features[g] & ~done
-        kind[take] = kinds[g][take]
-        angle[take] = angles[g][take]
-        done |= take
-    return Tuning(sigmas=np.asarray(sigmas, dtype=np.float64), sigma=float(sigma),
-                  method=method, mask=mask, kind=kind, angle=angle)
