@@ -57,13 +57,15 @@ def block_size(k: int) -> int:
 def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                 which: np.ndarray, k: int, sigma: float, params: Parameters,
                 progress: Progress, flatness: float | None = None,
-                workers: int | None = None) -> Classification:
+                workers: int | None = None, flat_only: bool = False) -> Classification:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
     points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
     spacing (N,) the local sample spacing. With ``flatness`` (a threshold in
     radians) the flatness test runs first, and flat points are no feature
-    without being clustered (the first pass of §3 and §4.3). workers: threads
+    without being clustered (the first pass of §3 and §4.3); with
+    ``flat_only`` too, the test stops there and sets ``flat`` only (the
+    live-tuning sweep tests the others, core/detect/sigma_sweep.py). workers: threads
     (core/threads.worker_count); the blocks write their own slices, so the
     result does not depend on it.
     """
@@ -79,7 +81,7 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     def run(block):
         progress.tick(block[0] / max(m, 1))
         _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                    flatness, out)
+                        flatness, out, flat_only)
 
     for_each_block(run, blocks, workers)
     kind[~feat] = KIND_NONE
@@ -87,7 +89,7 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
 
 
 def _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                flatness, result: Classification) -> None:
+                    flatness, result: Classification, flat_only: bool = False) -> None:
     """classify_points on which[start:stop], written into result's arrays."""
     start, stop = block
     flat = result.flat
@@ -103,7 +105,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
                                  flatness)
         flat[sel] = level_flat
         todo = np.flatnonzero(~level_flat)
-        if not todo.size:
+        if not todo.size or flat_only:
             return
         nbr, centres = nbr[todo], centres[todo]
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
@@ -113,7 +115,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
             level_flat = is_flat(lines, valid, flatness)
             flat[sel] = level_flat
             todo = np.flatnonzero(~level_flat)
-            if not todo.size:
+            if not todo.size or flat_only:
                 return
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
     labels = cluster_lines(lines, valid, sigma, tick=progress.tick)

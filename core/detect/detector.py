@@ -270,8 +270,22 @@ def detect(points, params: Parameters = Parameters(),
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers)
     everyone = np.arange(n)
-    first = classify_points(frame, neighbours, spacing, everyone, levels[0][0], levels[0][1],
-                            params, prog, flatness=flatness, workers=workers)
+    low, high = _tuning_range(params, floor)
+    flips = None
+    if tuning and high > low:
+        # The sweep tests the points that are not flat at every σ of the
+        # range, the run's among them: the first pass is its answer there.
+        first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
+                                levels[0][1], params, prog, flatness=flatness, workers=workers,
+                                flat_only=True)
+        todo = np.flatnonzero(~first.flat)
+        flips = first_pass_flips(frame, neighbours, spacing, todo, params.k, low, high,
+                                 levels[0][1], params, prog, workers)
+        c = flips.central
+        first.is_feature[todo], first.kind[todo], first.angle[todo] = c.is_feature, c.kind, c.angle
+    else:
+        first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
+                                levels[0][1], params, prog, flatness=flatness, workers=workers)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -323,8 +337,8 @@ def detect(points, params: Parameters = Parameters(),
     if tuning:
         prog.reshare(1.0)
         prog.stage(TUNED_SHARE, 1.0)
-        swept = _sweep(frame, neighbours, spacing, first, floor, params, prog, workers,
-                       (features, kind, angle), fill, plain, fold_set)
+        swept = _sweep(first, flips, low, high, params, (features, kind, angle), fill, frame,
+                       plain, spacing, fold_set)
     prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
@@ -361,28 +375,32 @@ def _with_gaps(frame, detected, plain, spacing, params: Parameters, fill: bool):
     return features, source
 
 
-def _sweep(frame, neighbours, spacing, first, floor, params: Parameters, prog: Progress,
-           workers, run, fill: bool, plain, fold_set) -> Tuning:
+def _tuning_range(params: Parameters, floor: dict) -> tuple[float, float]:
+    """The σ range of live tuning (core/detect/tuning.py), as the first
+    pass sees it: σ/RANGE to σ·RANGE, each raised to the noise floor's σ as
+    a run raises its σ (detect())."""
+    floor_sigma = params.noise_factor * floor[params.k]
+    return (max(params.sigma / RANGE, floor_sigma), max(params.sigma * RANGE, floor_sigma))
+
+
+def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, plain,
+           spacing, fold_set) -> Tuning:
     """The run's answer at every σ from σ/RANGE to σ·RANGE
     (core/detect/tuning.py).
 
     first: the first pass's Classification (its ``flat`` holds at every σ);
-    run: the run's (features, kind, angle); fill: whether the run filled
-    gaps (on ``plain``, its plain kNN); fold_set: the fold test's points (σ
-    plays no part in it), or None.
+    flips: sigma_sweep.first_pass_flips of its points that are not flat over
+    [low, high] (None: the range is one σ, the noise floor's); run: the
+    run's (features, kind, angle); fill: whether the run filled gaps (on
+    ``plain``, its plain kNN); fold_set: the fold test's points (σ plays no
+    part in it), or None.
     """
     run_features, run_kind, run_angle = run
-    # σ below the noise floor's is raised to it, as in a run (detect()).
-    floor_sigma = params.noise_factor * floor[params.k]
-    low = max(params.sigma / RANGE, floor_sigma)
-    high = max(params.sigma * RANGE, floor_sigma)
     base = first.is_feature.copy()
     kind, angle = first.kind.copy(), first.angle.copy()
     point, at = np.zeros(0, dtype=np.int64), np.zeros(0)
-    todo = np.flatnonzero(~first.flat)
-    if high > low and todo.size:
-        flips = first_pass_flips(frame, neighbours, spacing, todo, params.k, low, high,
-                                 max(params.sigma, floor_sigma), params, prog, workers)
+    if flips is not None:
+        todo = np.flatnonzero(~first.flat)
         base[todo], kind[todo], angle[todo] = flips.start, flips.kind, flips.angle
         point, at = todo[flips.point], flips.at
     if params.method == "adaptive":

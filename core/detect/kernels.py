@@ -93,8 +93,9 @@ def _try_each(k) -> None:
     lines[0, :, 2] = 1.0
     k.cluster_labels(lines, np.ones((1, 3), dtype=bool), np.full(1, 0.1),
                      np.empty((1, 3), dtype=np.int64))
-    k.cluster_merges(lines, np.ones((1, 3), dtype=bool), 0.05, 0.1,
+    k.cluster_merges(lines, np.ones((1, 3), dtype=bool), 0.05, 0.07, 0.1,
                      np.empty((1, 3), dtype=np.int64), np.empty((1, 3), dtype=np.int64),
+                     np.empty((1, 3), dtype=np.int64),
                      np.empty((1, 3), dtype=np.int64), np.empty((1, 3)),
                      np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64))
 

@@ -333,13 +333,13 @@ def cluster_labels(lines, valid, sigma, out):
 
 
 @njit
-def cluster_merges(lines, valid, low, sigma, base, mx, my, mh, count, first):
+def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, count, first):
     """Every merge of height at most sigma of each point's average-linkage
     dendrogram (the clustering of cluster_labels), lowest first: merge j of
     point b joins the clusters labelled mx[b, j] and my[b, j] (each its
     smallest line, mx the smaller) at height mh[b, j]; count[b] merges, of
-    which the first first[b] are at most ``low``, and base[b] the labels
-    cut there (-1 for invalid lines). Average linkage is reducible, so its
+    which the first first[b] are at most ``low``; base[b] and mid[b] the
+    labels cut at low and at centre (-1 for invalid lines). Average linkage is reducible, so its
     clusters cut at any σ up to sigma are those of the merges up to σ: one
     dendrogram gives every cut."""
     B, n = valid.shape
@@ -383,11 +383,16 @@ def cluster_merges(lines, valid, low, sigma, base, mx, my, mh, count, first):
         for t in range(n):
             parent[t] = t
         first[b] = m
+        cut = False
         for j in range(m):
             if ah[order[j]] > low and first[b] == m:
                 first[b] = j
                 for t in range(n):
                     base[b, t] = _find(parent, t) if valid[b, t] else -1
+            if ah[order[j]] > centre and not cut:
+                cut = True
+                for t in range(n):
+                    mid[b, t] = _find(parent, t) if valid[b, t] else -1
             x, y = _find(parent, ax[order[j]]), _find(parent, ay[order[j]])
             if y < x:
                 x, y = y, x
@@ -398,6 +403,9 @@ def cluster_merges(lines, valid, low, sigma, base, mx, my, mh, count, first):
         if first[b] == m:
             for t in range(n):
                 base[b, t] = _find(parent, t) if valid[b, t] else -1
+        if not cut:
+            for t in range(n):
+                mid[b, t] = _find(parent, t) if valid[b, t] else -1
         count[b] = m
 
 

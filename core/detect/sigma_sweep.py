@@ -49,12 +49,15 @@ class Flips:
     the tested point (index into which) and the σ where its answer flips,
     for σ >= at, sorted by point and then σ; kind (M,) int8 and angle (M,)
     float32: each point's kind and dihedral angle at the tested σ nearest
-    ``centre`` where it is a feature (0 and 180 where it never is)."""
+    ``centre`` where it is a feature (0 and 180 where it never is);
+    central: a classify_points Classification of the points at σ = centre
+    itself (``flat`` unset), the same as that test would give."""
     start: np.ndarray
     point: np.ndarray
     at: np.ndarray
     kind: np.ndarray
     angle: np.ndarray
+    central: Classification
 
 
 def first_pass_flips(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
@@ -67,6 +70,8 @@ def first_pass_flips(points: np.ndarray, neighbours: np.ndarray, spacing: np.nda
     start = np.zeros(m, dtype=bool)
     kind = np.zeros(m, dtype=np.int8)
     angle = np.full(m, 180.0, dtype=np.float32)
+    central = Classification(np.zeros(m, dtype=bool), np.zeros(m, dtype=np.int8),
+                             np.full(m, 180.0, dtype=np.float32), np.zeros(m, dtype=bool))
     found: list = []
     step = block_size(k)
     blocks = [(a, min(a + step, m)) for a in range(0, m, step)]
@@ -74,21 +79,22 @@ def first_pass_flips(points: np.ndarray, neighbours: np.ndarray, spacing: np.nda
     def run(block):
         progress.tick(block[0] / max(m, 1))
         found.append(_block_flips(points, neighbours, spacing, which, block, k, low, high,
-                                  centre, params, progress, start, kind, angle))
+                                  centre, params, progress, start, kind, angle, central))
 
     for_each_block(run, blocks, workers)
     rows = np.concatenate([f[0] for f in found]) if found else np.zeros(0, dtype=np.int64)
     at = np.concatenate([f[1] for f in found]) if found else np.zeros(0)
     order = np.lexsort((at, rows))
-    return Flips(start, rows[order], at[order], kind, angle)
+    return Flips(start, rows[order], at[order], kind, angle, central)
 
 
-def _dendrograms(lines, valid, low, high, progress):
-    """(base, mx, my, mh, count, first) as numba_kernels.cluster_merges
+def _dendrograms(lines, valid, low, centre, high, progress):
+    """(base, mid, mx, my, mh, count, first) as numba_kernels.cluster_merges
     gives them; without the compiled kernels, scipy's average linkage of
     each point in turn (the numpy fallback: slower, the same merges)."""
     B, n = valid.shape
     base = np.empty((B, n), dtype=np.int64)
+    mid = np.empty((B, n), dtype=np.int64)
     mx = np.zeros((B, n), dtype=np.int64)
     my = np.zeros((B, n), dtype=np.int64)
     mh = np.full((B, n), np.inf)
@@ -100,15 +106,16 @@ def _dendrograms(lines, valid, low, high, progress):
             progress.tick()
             r = slice(a, min(a + COMPILED_ROWS, B))
             compiled.cluster_merges(np.ascontiguousarray(lines[r]), np.ascontiguousarray(valid[r]),
-                                    float(low), float(high), base[r], mx[r], my[r], mh[r],
-                                    count[r], first[r])
-        return base, mx, my, mh, count, first
+                                    float(low), float(centre), float(high), base[r], mid[r],
+                                    mx[r], my[r], mh[r], count[r], first[r])
+        return base, mid, mx, my, mh, count, first
     dist = line_distances(lines, valid)
     for b in range(B):
         progress.tick()
         idx = np.flatnonzero(valid[b])
         base[b] = -1
         base[b, idx] = idx
+        mid[b] = base[b]
         if len(idx) < 2:
             continue
         d = dist[b][np.ix_(idx, idx)]
@@ -125,9 +132,12 @@ def _dendrograms(lines, valid, low, high, progress):
             j += 1
         count[b] = j
         first[b] = int(np.searchsorted(mh[b, :j], low, side="right"))
-        for q in range(first[b]):
-            base[b] = np.where(base[b] == my[b, q], mx[b, q], base[b])
-    return base, mx, my, mh, count, first
+        for q in range(j):
+            if mh[b, q] <= low:
+                base[b] = np.where(base[b] == my[b, q], mx[b, q], base[b])
+            if mh[b, q] <= centre:
+                mid[b] = np.where(mid[b] == my[b, q], mx[b, q], mid[b])
+    return base, mid, mx, my, mh, count, first
 
 
 def _counted_labels(labels: np.ndarray, valid: np.ndarray, params: Parameters) -> np.ndarray:
@@ -143,30 +153,31 @@ def _counted_labels(labels: np.ndarray, valid: np.ndarray, params: Parameters) -
 
 
 def _block_flips(points, neighbours, spacing, which, block, k, low, high, centre,
-                 params: Parameters, progress: Progress, start, kind, angle):
-    """first_pass_flips on which[a:b]: writes start, kind and angle there
-    and returns the flips (rows into which, σ)."""
+                 params: Parameters, progress: Progress, start, kind, angle, central):
+    """first_pass_flips on which[a:b]: writes start, kind, angle and
+    central there and returns the flips (rows into which, σ)."""
     a, b = block
     centres = which[a:b]
     nbr = neighbours[centres, :k]
     lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
     B = len(centres)
-    labels, mx, my, mh, count, ptr = _dendrograms(lines, valid, low, high, progress)
+    labels, mid, mx, my, mh, count, ptr = _dendrograms(lines, valid, low, centre, high,
+                                                       progress)
     scratch = Classification(np.zeros(B, dtype=bool), np.zeros(B, dtype=np.int8),
                              np.full(B, 180.0, dtype=np.float32), np.zeros(B, dtype=bool))
     separations = np.full((B, SEPARATIONS), np.nan)
     rows = np.arange(B)
 
-    def test(redo, sigma):
+    def test(redo, sigma, clusters):
         scratch.is_feature[redo] = False
         scratch.kind[redo] = 0
         scratch.angle[redo] = 180.0
         seps = np.full((len(redo), SEPARATIONS), np.nan)
         _analyse(points, spacing, nbr[redo], centres[redo], lines[redo], valid[redo],
-                 labels[redo], redo, k, sigma, params, scratch, progress, separations=seps)
+                 clusters[redo], redo, k, sigma, params, scratch, progress, separations=seps)
         separations[redo] = seps[:, :SEPARATIONS]
 
-    test(rows, np.full(B, float(low)))
+    test(rows, np.full(B, float(low)), labels)
     state = scratch.is_feature.copy()
     start[a:b] = state
     best = np.where(state, abs(np.log(low / centre)), np.inf)
@@ -205,7 +216,7 @@ def _block_flips(points, neighbours, spacing, which, block, k, low, high, centre
         if not redo.size:
             continue
         sigma = cur[redo] * np.where(np.isin(redo, merging), 1.0, 1.0 + PAST)
-        test(redo, sigma)
+        test(redo, sigma, labels)
         now = scratch.is_feature[redo]
         flipped = redo[now != state[redo]]
         state[redo] = now
@@ -217,6 +228,17 @@ def _block_flips(points, neighbours, spacing, which, block, k, low, high, centre
         best[take] = abs(np.log(cur[take] / centre))
         kind[a + take] = scratch.kind[take]
         angle[a + take] = scratch.angle[take]
+    # The test at the centre itself, for the points that are features there
+    # (the flips say which; the others are none at the centre either).
+    passed = np.zeros(B, dtype=np.int64)
+    flipped = np.concatenate(flip_rows) if flip_rows else np.zeros(0, dtype=np.int64)
+    flipped_at = np.concatenate(flip_at) if flip_at else np.zeros(0)
+    np.add.at(passed, flipped[flipped_at <= centre], 1)
+    there = np.flatnonzero(start[a:b] ^ (passed % 2 == 1))
+    if there.size:
+        test(there, float(centre), mid)
+        for name in ("is_feature", "kind", "angle"):
+            getattr(central, name)[a + there] = getattr(scratch, name)[there]
     rows_out = np.concatenate(flip_rows) + a if flip_rows else np.zeros(0, dtype=np.int64)
     at_out = np.concatenate(flip_at) if flip_at else np.zeros(0)
     return rows_out, at_out
