@@ -36,9 +36,10 @@ from .runtime import CoreUnavailable, load_detector
 from .scene_settings import copy_unset
 
 
-def _detect_with_spacing(detect, typical_spacing, workers):
+def _detect_with_spacing(detect, typical_spacing, workers, tuning):
     def run(points, params, progress=None, cancel=None):
-        result = detect(points, params, progress=progress, cancel=cancel, workers=workers)
+        result = detect(points, params, progress=progress, cancel=cancel, workers=workers,
+                        tuning=tuning)
         return result, typical_spacing(points, workers=workers)
     return run
 
@@ -167,7 +168,8 @@ def detection_run(prepared: Prepared, report) -> ModalRun:
     worker runs the detector and whose end calls :func:`finish`."""
     detect, cancelled, typical_spacing = load_detector()
     job = DetectionJob(prepared.points, prepared.params,
-                       _detect_with_spacing(detect, typical_spacing, prepared.workers), cancelled)
+                       _detect_with_spacing(detect, typical_spacing, prepared.workers,
+                                            prepared.options["live_tuning"]), cancelled)
     return ModalRun(prepared, report, job,
                     lambda context, job_result: finish(context, prepared, *job_result, report))
 
@@ -212,7 +214,8 @@ class OBJECT_OT_detect_sharp_features(ModalOperator, DetectionOptions, Detection
         written = 0
         for prepared in ready:
             try:
-                result = detect(prepared.points, prepared.params, workers=prepared.workers)
+                result = detect(prepared.points, prepared.params, workers=prepared.workers,
+                                tuning=prepared.options["live_tuning"])
                 spacing = typical_spacing(prepared.points, workers=prepared.workers)
             except Exception as exc:  # one line for the user, a bug's traceback to the console
                 Failure(exc).report(self.report, f"Sharp Features on '{prepared.obj_name}'")

@@ -30,6 +30,11 @@ MARK_EDGE_ITEMS = (
 )
 
 
+#: The range of σ in radians (the Sensitivity sliders of the scene and of
+#: live tuning alike): up to a right angle.
+SIGMA_MIN, SIGMA_MAX = 1e-3, 1.5707963
+
+
 class DetectionProperties:
     """Mixin: the core parameters that users set, with the core's defaults:
     in its body the ones the panel shows, and from _ADVANCED the rest."""
@@ -38,7 +43,7 @@ class DetectionProperties:
                          description="How k and σ are chosen")
     k: IntProperty(name="Neighbours k", default=_D.k, min=3, max=64,
                    description="Neighbourhood size (the start value for Adaptive; paper §5: 20)")
-    sigma: FloatProperty(name="Sensitivity σ", default=_D.sigma, min=1e-3, max=1.5707963,
+    sigma: FloatProperty(name="Sensitivity σ", default=_D.sigma, min=SIGMA_MIN, max=SIGMA_MAX,
                          subtype="ANGLE", precision=3,
                          description="Clusters of triangle normals further apart than this are "
                                      "separate faces (the start value for Adaptive; paper §5: 0.1 rad)")
@@ -141,6 +146,11 @@ class DetectionOptions:
                              description="Also mark the mesh edges that follow a feature")
     select: BoolProperty(name="Select Features", default=False,
                          description="Select the detected vertices")
+    live_tuning: BoolProperty(name="Live Tuning", default=True,
+                              description="Also keep the answer over σ from half to twice the "
+                                          "run's, so that the object's Sensitivity slider "
+                                          "re-derives the features without a rerun (the run "
+                                          "takes longer)")
 
 
 #: The core parameters users set, in the panel's order: a field of

@@ -1,7 +1,8 @@
 """``bpy.ops.object.sharp_features_to_curves``: feature lines of the active object.
 
 It uses the object's detection results (the ``sharp_feature`` and
-``sharp_kind`` attributes and the summary that Detect writes), or runs the
+``sharp_kind`` attributes and the summary that Detect writes, as the
+live-tuning sliders last re-derived them), or runs the
 detector first when there are none (or with Detect Again), writing those
 results too. The lines become ``<object>_feature_lines``: a Curve object
 with one poly spline per line, or a mesh of loose edges (Output: Mesh
@@ -35,13 +36,15 @@ from .scene_settings import copy_unset
 
 class LinesInput:
     """What a run needs besides the detection's Prepared: the line
-    parameters and options, and the stored results (None: detect first)."""
+    parameters and options, the stored results (None: detect first) and
+    whether a detection here keeps live tuning (the scene's Live Tuning)."""
 
-    def __init__(self, line_params, output, bevel, stored):
+    def __init__(self, line_params, output, bevel, stored, tuning=False):
         self.line_params = line_params
         self.output = output
         self.bevel = bevel
         self.stored = stored  # (is_feature, kind, spacing) or None
+        self.tuning = tuning
 
 
 def _stored_results(obj):
@@ -85,9 +88,10 @@ def prepare_lines(context, props):
     prepared, reason = detect.prepare(context, context.scene.sharp_features)
     if prepared is None:
         return None, reason
-    prepared.options = {"select": False, "mark_edges": "NONE"}
+    prepared.options = {**prepared.options, "select": False, "mark_edges": "NONE"}
     stored = None if props.redetect else _stored_results(obj)
-    return (prepared, LinesInput(line_params, props.output, float(props.bevel), stored)), None
+    return (prepared, LinesInput(line_params, props.output, float(props.bevel), stored,
+                                 prepared.options["live_tuning"])), None
 
 
 def run_lines(points, work, progress=None, cancel=None):
@@ -103,7 +107,8 @@ def run_lines(points, work, progress=None, cancel=None):
     result = None
     if lines_input.stored is None:
         result = detect_fn(points, params, cancel=cancel, workers=workers,
-                           progress=(lambda f: progress(0.9 * f)) if progress else None)
+                           progress=(lambda f: progress(0.9 * f)) if progress else None,
+                           tuning=lines_input.tuning)
         is_feature, kind, spacing = result.is_feature, result.kind, None
     else:
         is_feature, kind, spacing = lines_input.stored

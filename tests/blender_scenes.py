@@ -39,6 +39,47 @@ def busy_points() -> np.ndarray:
     return shapes.jitter(points, 0.4, seed=0)
 
 
+def ridged_sheet(columns: int = 120, rows: int = 120, period: int = 8,
+                 turn_deg: tuple = (35.0, 120.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A corrugated sheet sampled on an exact unit grid (arc length across
+    the ridges): (points (N, 3), truth (N,) bool, turn (N,) degrees).
+
+    (columns + 1) x (rows + 1) points; a ridge every ``period`` columns,
+    the faces turning there by angles spread evenly over ``turn_deg`` (so
+    a min_sharpness slider removes them ridge by ridge); ``turn`` is that
+    angle on the ridge points, 0 elsewhere. 316 x 316: 100k points, 12.6k
+    of them on 39 ridges.
+    """
+    ridges = np.arange(period, columns, period)
+    turns = np.linspace(*turn_deg, len(ridges))
+    # The slope of each strip between ridges, turning up and down in turn
+    # so that the sheet stays level overall.
+    slopes = np.concatenate([[0.0], np.cumsum(np.radians(turns) * (-1.0) ** np.arange(len(ridges)))])
+    slopes -= 0.5 * (slopes.max() + slopes.min())
+    strip = np.searchsorted(ridges, np.arange(columns) + 0.5)
+    steps = np.stack([np.cos(slopes[strip]), np.sin(slopes[strip])], axis=1)
+    xz = np.concatenate([[[0.0, 0.0]], np.cumsum(steps, axis=0)])
+    column, row = np.meshgrid(np.arange(columns + 1), np.arange(rows + 1), indexing="ij")
+    column, row = column.ravel(), row.ravel()
+    points = np.stack([xz[column, 0], row.astype(np.float64), xz[column, 1]], axis=1)
+    on_ridge = np.searchsorted(ridges, column)
+    truth = np.isin(column, ridges)
+    turn = np.where(truth, turns[np.minimum(on_ridge, len(ridges) - 1)], 0.0)
+    return points, truth, turn
+
+
+def grid_mesh(bpy, name: str, points: np.ndarray, columns: int, rows: int, active: bool = True):
+    """A quad-grid mesh over :func:`ridged_sheet`'s points (same shape
+    arguments): vertices, edges and faces, for edge marks."""
+    index = np.arange((columns + 1) * (rows + 1)).reshape(columns + 1, rows + 1)
+    quads = np.stack([index[:-1, :-1], index[1:, :-1], index[1:, 1:], index[:-1, 1:]],
+                     axis=-1).reshape(-1, 4)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(points.tolist(), [], quads.tolist())
+    mesh.update()
+    return link_object(bpy, name, mesh, active=active)
+
+
 def addon_module(name: str):
     """A module of the installed, enabled add-on, e.g. "operators.detect"."""
     import importlib
@@ -65,7 +106,7 @@ def detector_props(**overrides):
     add-on's names, so a new parameter needs no edit here."""
     settings = addon_module("operators.detection_settings")
     values = dict(settings.property_values(settings.Parameters()), select=False,
-                  mark_edges="NONE")
+                  mark_edges="NONE", live_tuning=False)
     values.update(overrides)
     return SimpleNamespace(**values)
 

@@ -446,7 +446,7 @@ def test_parameter_names_have_one_source(blank, addon):
     settings = addon.operators.detection_settings
     names = settings.PARAMETER_NAMES
     assert names == tuple(settings.DetectionProperties.__annotations__)
-    assert settings.OPTION_NAMES == ("mark_edges", "select")
+    assert settings.OPTION_NAMES == ("mark_edges", "select", "live_tuning")
     core = settings.Parameters
     # Every core parameter is one: the panel's Advanced sub-panel holds the
     # rest, so any run of the command line can be repeated in Blender.

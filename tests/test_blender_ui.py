@@ -6,7 +6,7 @@ recording layout: it shows what a user would see, in order.
 
 import pytest
 
-from blender_scenes import cloud_object, run_in_progress
+from blender_scenes import cloud_object, ridged_sheet, run_in_progress
 from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -18,7 +18,7 @@ class Recorder:
     def __init__(self, log=None):
         self.log = [] if log is None else log
         self.use_property_split = self.use_property_decorate = False
-        self.active = True
+        self.active = self.enabled = True
 
     def _child(self, *args, **kwargs):
         return Recorder(self.log)
@@ -30,7 +30,7 @@ class Recorder:
 
     def prop(self, data, name, **kwargs):
         self.log.append(("prop", name))
-        if not self.active:
+        if not (self.active and self.enabled):
             self.log.append(("greyed", name))
 
     def operator(self, idname, text=None, **kwargs):
@@ -85,6 +85,46 @@ def test_panel_shows_parameters_detect_and_the_last_summary(blank, addon):
     assert ("operator", "object.clear_sharp_features") in after.log
     obj.modifiers.new("Subdivision", "SUBSURF")
     assert "original mesh is used" in " ".join(_draw(bpy, addon).texts())
+
+
+def _live_rows(log):
+    """The live sliders as drawn after the summary: [(name, greyed)], and the
+    features count shown before them."""
+    start = log.index(("label", "Last run"))
+    features = log[log.index(("label", "Features"), start) + 1][1]
+    greyed = {name for kind, name in log[start:] if kind == "greyed"}
+    rows = [(name, name in greyed) for kind, name in log[start:]
+            if kind == "prop" and name in ("sensitivity", "min_sharpness")]
+    return rows, features
+
+
+def test_panel_shows_the_live_sliders_under_the_summary_and_the_count_follows(blank, addon):
+    bpy = blank
+    points, truth, turn = ridged_sheet(48, 24)
+    obj = cloud_object(bpy, "Ridges", points)
+    assert bpy.ops.object.detect_sharp_features(method="GLOBAL", live_tuning=True) == {"FINISHED"}
+    rows, features = _live_rows(_draw(bpy, addon).log)
+    assert rows == [("sensitivity", False), ("min_sharpness", False)]
+    assert features == f"{truth.sum():,}"
+    obj.sharp_features.min_sharpness = 80.0
+    log = _draw(bpy, addon).log
+    assert _live_rows(log)[1] == f"{(truth & (turn >= 80)).sum():,}"
+    assert "Run Detect again to tune live" not in _draw(bpy, addon).texts()
+    obj.sharp_features.sensitivity = 0.5
+    assert addon.operators.live_tuning.BEYOND_RANGE in " ".join(_draw(bpy, addon).texts())
+
+
+def test_panel_greys_the_live_sliders_of_results_without_a_stored_answer(blank, addon):
+    bpy = blank
+    cloud_object(bpy, "Ridges", ridged_sheet(48, 24)[0])
+    assert bpy.ops.object.detect_sharp_features(method="GLOBAL", live_tuning=False) == {"FINISHED"}
+    recorder = _draw(bpy, addon)
+    rows, _ = _live_rows(recorder.log)
+    assert rows == [("sensitivity", True), ("min_sharpness", True)]
+    assert "Run Detect again to tune live" in " ".join(recorder.texts())
+    assert not any("rror" in text for text in recorder.texts())
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert "Run Detect again to tune live" in " ".join(_draw(bpy, addon).texts())
 
 
 def test_panel_shows_six_parameters_and_the_rest_under_advanced(blank, addon):

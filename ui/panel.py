@@ -13,6 +13,9 @@ from ..operators.detection_settings import (
     PARAMETER_NAMES,
 )
 from ..operators.line_settings import LINE_PARAMETER_NAMES, LINE_PROPERTY_NAMES
+from ..operators.live_tuning import READY
+from ..operators.live_tuning import note as live_note
+from ..operators.live_tuning import state as live_state
 from ..operators.modal import jobs
 from ..operators.runtime import core_problem
 
@@ -98,6 +101,7 @@ class VIEW3D_PT_sharp_features(bpy.types.Panel):
                 grid.label(text=f"{summary.get(key, 0):,}")
             grid.label(text="Seconds")
             grid.label(text=f"{summary.get('seconds', 0.0):.2f}")
+            _draw_live_tuning(box, obj)
             row = layout.row(align=True)
             shown = display.has_display(obj)
             row.operator("object.sharp_features_display", text="Display",
@@ -132,6 +136,22 @@ class VIEW3D_PT_sharp_features_advanced(bpy.types.Panel):
             row.active = adaptive or name not in ADAPTIVE_ONLY
             row.prop(settings, name)
         col.operator("scene.sharp_features_reset_parameters", icon="LOOP_BACK")
+
+
+def _draw_live_tuning(layout, obj) -> None:
+    """The object's two live sliders, under the run's summary: greyed, with
+    the reason, where they can't work (operators/live_tuning.py)."""
+    current = live_state(obj)
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.enabled = current == READY
+    controls = obj.sharp_features
+    col.prop(controls, "sensitivity")
+    col.prop(controls, "min_sharpness")
+    text = live_note(obj, current)
+    if text:
+        _wrapped(layout, text, icon="INFO")
 
 
 def _pass_on(op, settings, names) -> None:

@@ -6,7 +6,9 @@ Main thread only (bpy data is never touched from the worker). The results:
   1 edge, 2 corner) and ``sharp_angle`` (FLOAT, dihedral angle in degrees,
   180 where no feature, 0 on a fold);
 - on meshes, the vertex group ``SharpFeatures`` (weight 1.0 on the features);
-- the run's summary as the data's custom property ``sharp_features_summary``.
+- the run's summary as the data's custom property ``sharp_features_summary``;
+- with Live Tuning, the stored answer over σ that the object's sliders
+  re-derive the results from (live_results.py).
 
 A rerun removes the old ones first, so nothing stale or ``.001`` is left.
 """
@@ -164,7 +166,10 @@ def write_results(context, obj, result, spacing: float, select: bool, mark_edges
 
     Returns the summary stored on the data. ``points`` are the world
     positions the run saw; ``mark_edges`` is one of the operator's items.
+    With ``result.tuning`` (a run with Live Tuning) the stored answer goes
+    with them and the object's sliders are set to the run's σ.
     """
+    from . import live_results
     from .edge_marks import mark_feature_edges
 
     is_feature = np.ascontiguousarray(result.is_feature, dtype=bool)
@@ -175,27 +180,37 @@ def write_results(context, obj, result, spacing: float, select: bool, mark_edges
         _replace_attribute(data.attributes, ATTR_FEATURE, "BOOLEAN", is_feature, "value")
         _replace_attribute(data.attributes, ATTR_KIND, "INT8", kind, "value")
         _replace_attribute(data.attributes, ATTR_ANGLE, "FLOAT", angle, "value")
+        tuning = result.tuning
+        # Any older run's stored answer and record of marks go first.
+        live_results.forget(data)
+        live = live_results.store(data, tuning) if tuning is not None else {}
         marked = 0
         if obj.type == "MESH":
             _write_group(obj, is_feature)
             if select:
                 _select(obj, is_feature)
             if mark_edges != "NONE":
-                marked = mark_feature_edges(data, points, is_feature, result.kind, mark_edges)
+                marked = mark_feature_edges(data, points, is_feature, result.kind, mark_edges,
+                                            record=tuning is not None)
         counts = result.counts
         summary = {**counts, "seconds": round(float(result.seconds), 3),
                    "spacing": float(spacing), "marked_edges": int(marked),
-                   "mark_edges": mark_edges, **parameters}
+                   "mark_edges": mark_edges, **parameters, **live}
         data[SUMMARY] = summary
+        if tuning is not None:
+            live_results.set_controls(obj, tuning.sigma, 0.0)
         data.update_tag()
     obj.update_tag()
     return summary
 
 
 def clear_results(obj) -> bool:
-    """Remove the attributes, the group and the summary. True if any was there."""
+    """Remove the attributes, the group, the summary and the stored answer of
+    live tuning (the sliders go back to their defaults). True if any was there."""
+    from . import live_results
     data = obj.data
-    found = False
+    found = live_results.forget(data)
+    live_results.reset_controls(obj)
     for name in (ATTR_FEATURE, ATTR_KIND, ATTR_ANGLE):
         attr = data.attributes.get(name)
         if attr is not None:
