@@ -14,13 +14,14 @@ from what the last Detect run stored, without running the detector again.
   Select Sharp Edges measures Sharpness); folds (angle 0) are always kept.
 
 Setting either, from the panel or from Python, rewrites the results
-(blender_data/live_results.py) in a few milliseconds at 100k points
-(bench/live_tuning.py). Both are Blender data, so a slider drag is one undo
-step and the sliders work again after a save and reload. Nothing happens on
-an object without a stored answer (an old file, a run without Live Tuning,
-cleared) or in Edit Mode, whose mesh would overwrite the writes on leaving
-it (and whose undo steps hold no Object Mode attributes): the panel greys
-the sliders there and says why (:func:`state`, :func:`note`).
+(blender_data/live_results.py): at 100k points in about 2 ms, 60-odd ms
+when the run marked edges (bench/live_tuning.py). Both are Blender data, so
+a slider drag is one undo step and the sliders work again after a save and
+reload. Nothing happens on an object without a stored answer (an old file,
+a run without Live Tuning, cleared) or in Edit Mode, whose mesh would
+overwrite the writes on leaving it (leaving and entering it around each
+step would cost two mesh conversions a step): the panel greys the sliders
+there and says why (:func:`state`, :func:`note`).
 """
 
 from __future__ import annotations

@@ -172,6 +172,26 @@ def test_feature_lines_use_the_live_result(blank, addon):
         assert np.abs(xs[:, None] - kept_x[None, :]).min(axis=1).max() < 0.5
 
 
+def test_a_point_cloud_object_tunes_live_too(blank, addon):
+    bpy = blank
+    if not hasattr(bpy.types, "PointCloud"):
+        pytest.skip("this Blender has no PointCloud object type")
+    obj, _, _ = _ridge_sheet_cloud(bpy)
+    convert = bpy.ops.object.convert
+    if not (convert.poll() and "POINTCLOUD" in {
+            i.identifier for i in convert.get_rna_type().properties["target"].enum_items}):
+        pytest.skip("this Blender can't convert a mesh to a point cloud")
+    convert(target="POINTCLOUD")
+    obj = bpy.context.active_object
+    assert obj.type == "POINTCLOUD"
+    _detect(bpy)
+    turn = 180.0 - attribute(obj.data, "sharp_angle", np.float32)
+    base = attribute(obj.data, "sharp_feature", bool)
+    obj.sharp_features.min_sharpness = 80.0
+    assert np.array_equal(attribute(obj.data, "sharp_feature", bool), base & (turn >= 80.0))
+    assert obj.data["sharp_features_summary"]["features"] == (base & (turn >= 80.0)).sum()
+
+
 def test_one_undo_step_restores_the_state_before_a_change(blank, addon):
     """A slider edit in the UI pushes one undo step (an RNA property of an
     ID); headless, the steps are pushed here as the UI does."""

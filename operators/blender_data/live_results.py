@@ -209,9 +209,9 @@ def write_live(obj, tuning: Tuning, sensitivity: float, min_sharpness: float) ->
         _rewrite_group(obj, is_feature, was_feature)
     if follows is not None:
         summary["marked_edges"] = edge_marks.remark_feature_edges(data, follows, mode)
-    summary.update(features=int(is_feature.sum()), edges=int((kind == KIND_EDGE).sum()),
-                   corners=int((kind == KIND_CORNER).sum()), **{SENSITIVITY_KEY: float(sensitivity),
-                                                      MIN_SHARPNESS_KEY: float(min_sharpness)})
+    summary.update({"features": int(is_feature.sum()), "edges": int((kind == KIND_EDGE).sum()),
+                    "corners": int((kind == KIND_CORNER).sum()),
+                    SENSITIVITY_KEY: float(sensitivity), MIN_SHARPNESS_KEY: float(min_sharpness)})
     data[SUMMARY] = summary
     data.update_tag()
     obj.update_tag()
