@@ -148,16 +148,24 @@ def neutral_points():
                  if n.type == "BSDF_PRINCIPLED").inputs["Base Color"].default_value = base
 
 
+def install() -> bool:
+    """Install this repo's extension into RESOURCES; False, after saying
+    why on stderr, when it could not be built or installed."""
+    try:
+        install_from_source(RESOURCES)
+    except (FileNotFoundError, HarnessError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=BUILD,
                         help="folder for demo_part.blend, demo_part.png and demo_lines.png")
     out = parser.parse_args().out
     os.makedirs(out, exist_ok=True)
-    try:
-        install_from_source(RESOURCES)
-    except (FileNotFoundError, HarnessError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    if not install():
         return 2
     bpy.ops.wm.read_homefile(use_empty=True)
     part = sample_cloud(make_part())
