@@ -47,8 +47,8 @@ def ridged_sheet(columns: int = 120, rows: int = 120, period: int = 8,
     (columns + 1) x (rows + 1) points; a ridge every ``period`` columns,
     the faces turning there by angles spread evenly over ``turn_deg`` (so
     a min_sharpness slider removes them ridge by ridge); ``turn`` is that
-    angle on the ridge points, 0 elsewhere. 316 x 316: 100k points, 12.6k
-    of them on 39 ridges.
+    angle on the ridge points, 0 elsewhere. 316 x 316: 100,489 points,
+    12,363 of them on 39 ridges.
     """
     ridges = np.arange(period, columns, period)
     turns = np.linspace(*turn_deg, len(ridges))

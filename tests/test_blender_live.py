@@ -137,14 +137,15 @@ def test_min_sharpness_keeps_what_the_attribute_rule_keeps(blank, addon):
     obj.sharp_features.min_sharpness = 0.0
     base, _, base_angle = _results(obj)
     assert base[fold] and base_angle[fold] == 0.0 and (base == truth).all()
+    others = np.arange(len(truth)) != fold
     for m in (10.0, 40.0, 50.0, 77.0, 100.0, 121.0, 180.0):
         obj.sharp_features.min_sharpness = m
         feature, kind, angle = _results(obj)
         rule = base & ((base_angle == 0) | (180.0 - base_angle >= m))
         assert np.array_equal(feature, rule), m
         assert feature[fold]
-        assert np.array_equal(feature & ~np.isin(np.arange(len(feature)), [fold]),
-                              truth & (turn >= m - 0.01) & (np.arange(len(truth)) != fold))
+        # Ridge by ridge: those that turn by m or more stay.
+        assert np.array_equal(feature & others, truth & (turn >= m) & others), m
         assert (angle[~feature] == 180).all() and (kind[~feature] == 0).all()
         assert obj.data["sharp_features_summary"]["features"] == feature.sum()
     obj.sharp_features.min_sharpness = 0.0
