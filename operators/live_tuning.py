@@ -4,8 +4,8 @@ from what the last Detect run stored, without running the detector again.
 ``Object.sharp_features`` holds them:
 
 - ``sensitivity`` (radians): the σ of the paper. A Detect run with Live
-  Tuning sets it to the run's σ. Method Global: the features of a fresh
-  Global run at this σ. Method Adaptive: the run's features less those
+  Tuning sets it to the run's σ. Method Global: exactly the features of a
+  fresh Global run at this σ. Method Adaptive: the run's features less those
   that were candidates of its first pass at the run's σ but are none at
   this one; the refinement's verdicts are the run's (docs/method.md, Live
   tuning). Between σ/2 and 2σ of the run; beyond, the nearest end.
@@ -42,9 +42,9 @@ NOTES = {
     EDIT: "Leave Edit Mode to tune live",
     LINKED: "Make the data local to tune live",
 }
-#: Shown while the slider is past the stored grid's ends, where it holds there.
+#: Shown while the slider is past the stored range's ends, where it holds there.
 BEYOND_RANGE = "Beyond the stored range: run Detect at this σ for more"
-#: The grid's ends are a float32 slider's rounding away from its values.
+#: The range's ends are a float32 slider's rounding away from their values.
 _RANGE_SLACK = 1e-5
 
 
@@ -67,9 +67,9 @@ def note(obj, current: str) -> str | None:
     """The line the panel shows under the sliders in state ``current``, or None."""
     if current != READY:
         return NOTES.get(current)
-    sigmas = (object_data.summary_of(obj) or {}).get("tuning_sigmas")
+    span = (object_data.summary_of(obj) or {}).get("tuning_range")
     s = getattr(obj, live_results.CONTROLS).sensitivity
-    if sigmas and not sigmas[0] * (1 - _RANGE_SLACK) <= s <= sigmas[-1] * (1 + _RANGE_SLACK):
+    if span and not span[0] * (1 - _RANGE_SLACK) <= s <= span[1] * (1 + _RANGE_SLACK):
         return BEYOND_RANGE
     return None
 

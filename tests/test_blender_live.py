@@ -24,7 +24,7 @@ from blender_scenes import (
 )
 from core import detect
 from core.detect.parameters import Parameters
-from core.detect.tuning import ATTRIBUTE_PREFIX, Tuning
+from core.detect.tuning import PREFIX, Tuning
 from core.evaluation import shapes
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -32,9 +32,9 @@ pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 #: A clean cloud whose features move with σ (random sampling puts points
 #: near an edge at every distance): 367 features at σ/2, 426 at 2σ.
 SWEEP_CLOUD = dict(n=6000, seed=1)
-#: Slider positions of the sweep, in the run's σ: the grid's values (powers
-#: of 2^(1/15)) and values between them.
-SWEEP = (0.5, 0.55, 0.62, 0.7, 0.8, 0.9, 1.0, 1.07, 1.2, 1.33, 1.5, 1.75, 2.0)
+#: Slider positions of the sweep, in the run's σ: its ends, the run's and
+#: values that are no round factor of it.
+SWEEP = (0.5, 0.55, 0.62, 0.7, 0.8, 0.9, 0.987, 1.0, 1.07, 1.2, 1.33, 1.5, 1.75, 1.913, 2.0)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -92,9 +92,9 @@ def test_a_run_stores_the_answer_and_sets_the_sliders_to_its_sigma(blank, addon,
 
 
 def test_global_sensitivity_matches_a_fresh_global_run_over_the_sweep(blank, addon):
-    """For s from σ/2 to 2σ, on and between the stored grid's values, the
-    features after ``sensitivity = s`` are those of a fresh Global run at
-    s: intersection over union at least 0.98."""
+    """For s from σ/2 to 2σ, the features after ``sensitivity = s`` are
+    exactly those of a fresh Global run at s (the issue asks for an
+    intersection over union of 0.98; the stored flips give 1)."""
     bpy = blank
     points, _ = shapes.random_box(**SWEEP_CLOUD)
     obj = cloud_object(bpy, "Box", points)
@@ -117,8 +117,8 @@ def test_global_sensitivity_matches_a_fresh_global_run_over_the_sweep(blank, add
     print("\nGlobal sweep, IoU against a fresh run (features):",
           ", ".join(f"{f}σ {ious[f]:.3f} ({counts[f]})" for f in SWEEP))
     assert counts[0.5] < counts[2.0], "the sweep moves the features"
-    failed = {f: round(v, 3) for f, v in ious.items() if v < 0.98}
-    assert not failed, f"IoU below 0.98 at {failed}"
+    failed = {f: round(v, 4) for f, v in ious.items() if v < 1.0}
+    assert not failed, f"IoU below 1 at {failed}"
 
 
 def test_min_sharpness_keeps_what_the_attribute_rule_keeps(blank, addon):
@@ -130,7 +130,7 @@ def test_min_sharpness_keeps_what_the_attribute_rule_keeps(blank, addon):
     # One ridge point made a fold in the stored answer, as a noisy thin
     # sheet's rim would be.
     fold = int(np.flatnonzero(truth)[0])
-    stored = obj.data.attributes[ATTRIBUTE_PREFIX + "angle"]
+    stored = obj.data.attributes[PREFIX + "angle"]
     angles = attribute(obj.data, stored.name, np.float32)
     angles[fold] = 0.0
     stored.data.foreach_set("value", angles)
@@ -251,7 +251,7 @@ def test_an_old_file_greys_the_sliders_and_ignores_them(blank, addon, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=path)
     bpy.ops.wm.open_mainfile(filepath=path)
     obj = bpy.data.objects["Ridges"]
-    assert not any(a.name.startswith(ATTRIBUTE_PREFIX) for a in obj.data.attributes)
+    assert not any(a.name.startswith(PREFIX) for a in obj.data.attributes)
     live = addon.operators.live_tuning
     assert live.state(obj) == live.OLD
     assert live.note(obj, live.OLD) == "Run Detect again to tune live"
@@ -269,11 +269,23 @@ def test_a_stored_answer_missing_an_attribute_is_an_old_one(blank, addon):
     bpy = blank
     obj, _, _ = _ridge_sheet_cloud(bpy)
     _detect(bpy)
-    obj.data.attributes.remove(obj.data.attributes[ATTRIBUTE_PREFIX + "mask"])
+    obj.data.attributes.remove(obj.data.attributes[PREFIX + "base"])
     live = addon.operators.live_tuning
     assert live.state(obj) == live.OLD
     before = snapshot(obj)
     obj.sharp_features.min_sharpness = 100.0
+    assert snapshot(obj) == before
+
+
+def test_a_stored_answer_missing_its_flips_is_an_old_one(blank, addon):
+    bpy = blank
+    obj, _, _ = _ridge_sheet_cloud(bpy)
+    _detect(bpy)
+    del obj.data[PREFIX + "flips"]
+    live = addon.operators.live_tuning
+    assert live.state(obj) == live.OLD
+    before = snapshot(obj)
+    obj.sharp_features.sensitivity = 0.06
     assert snapshot(obj) == before
 
 
@@ -396,7 +408,7 @@ def test_a_rerun_replaces_the_stored_answer(blank, addon):
     summary = obj.data["sharp_features_summary"]
     assert summary["tuning_sigma"] == pytest.approx(0.06)
     _detect(bpy, live_tuning=False)
-    assert not any(a.name.startswith(ATTRIBUTE_PREFIX) for a in obj.data.attributes)
+    assert not any(a.name.startswith(PREFIX) for a in obj.data.attributes)
     assert "tuning_sigma" not in obj.data["sharp_features_summary"]
 
 
@@ -440,8 +452,8 @@ def test_the_stored_answer_reads_back_as_core_stored_it(blank, addon):
     live_results = addon.operators.blender_data.live_results
     back = live_results.stored(obj)
     expected = detect(_world(addon, obj), Parameters(method="global"), tuning=True).tuning
-    again = Tuning.from_stored(expected.attributes(), expected.meta())
-    for name in ("mask", "kind", "angle"):
-        assert np.array_equal(getattr(back, name), getattr(again, name))
+    again = Tuning.from_stored(expected.attributes(), expected.arrays(), expected.meta())
+    for name in ("base", "kind", "angle", "points", "offsets", "flips"):
+        assert np.array_equal(getattr(back, name), getattr(again, name)), name
     assert back.method == "global" and back.sigma == pytest.approx(expected.sigma)
     assert dataclasses.asdict(back).keys() == dataclasses.asdict(again).keys()

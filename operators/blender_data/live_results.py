@@ -6,10 +6,14 @@ A Detect run with Live Tuning keeps, beside its results (object_data.py):
 - core's per-point arrays (``Tuning.attributes()``, core/detect/tuning.py)
   as POINT attributes of the Blender type of their dtype, under the names
   core gives them (the prefix ``sharp_tuning_``);
+- core's arrays of other lengths (``Tuning.arrays()``: the flips) as
+  ID-property arrays of the data, under their names (numpy hands them
+  over as buffers, about 1 ms each way for 100k values);
 - in the summary (``sharp_features_summary``): core's run-wide values
-  (``Tuning.meta()``), the names of those attributes (``tuning_attributes``)
-  and the slider values the results now stand at (``live_sensitivity``,
-  radians; ``live_min_sharpness``, degrees);
+  (``Tuning.meta()``), the names of those attributes and arrays
+  (``tuning_attributes``, ``tuning_arrays``) and the slider values the
+  results now stand at (``live_sensitivity``, radians;
+  ``live_min_sharpness``, degrees);
 - on a mesh whose run marked edges, the record of its own marks
   (edge_marks.py).
 
@@ -24,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...core.detect.tuning import ATTRIBUTE_PREFIX, Tuning
+from ...core.detect.tuning import PREFIX, Tuning
 from . import edge_marks
 from .object_data import ATTR_ANGLE, ATTR_FEATURE, ATTR_KIND, GROUP, SUMMARY, point_count, world_positions
 
@@ -34,12 +38,16 @@ CONTROLS = "sharp_features"
 #: Summary keys: the stored attributes' names, and the controls' values the
 #: results stand at.
 NAMES_KEY = "tuning_attributes"
+ARRAYS_KEY = "tuning_arrays"
 SENSITIVITY_KEY = "live_sensitivity"
 MIN_SHARPNESS_KEY = "live_min_sharpness"
 #: numpy dtype of a stored array -> Blender attribute type, and back.
 BLENDER_TYPES = {np.dtype(np.int32): "INT", np.dtype(np.int8): "INT8",
                  np.dtype(np.float32): "FLOAT", np.dtype(np.bool_): "BOOLEAN"}
 NUMPY_TYPES = {blender: dtype for dtype, blender in BLENDER_TYPES.items()}
+#: An ID-property array's typecode -> numpy dtype (Blender stores float,
+#: double, int and bool arrays).
+ARRAY_TYPES = {"f": np.float32, "d": np.float64, "i": np.int32, "b": np.bool_}
 
 
 def _summary(data) -> dict:
@@ -51,8 +59,25 @@ def _stored_names(data) -> list[str]:
     """The tuning attributes' names: those the summary lists and any other
     of core's prefix (a summary can be lost while its attributes stay)."""
     listed = list(_summary(data).get(NAMES_KEY, ()))
-    prefixed = [a.name for a in data.attributes if a.name.startswith(ATTRIBUTE_PREFIX)]
+    prefixed = [a.name for a in data.attributes if a.name.startswith(PREFIX)]
     return list(dict.fromkeys(listed + prefixed))
+
+
+def _stored_arrays(data) -> list[str]:
+    """The tuning arrays' names: those the summary lists and any other ID
+    property of core's prefix."""
+    listed = list(_summary(data).get(ARRAYS_KEY, ()))
+    prefixed = [key for key in data.keys() if key.startswith(PREFIX)]
+    return list(dict.fromkeys(listed + prefixed))
+
+
+def _array(data, name: str) -> np.ndarray | None:
+    """The ID-property array ``name`` of data as numpy, or None."""
+    value = data.get(name)
+    dtype = ARRAY_TYPES.get(getattr(value, "typecode", None))
+    if dtype is None:
+        return None
+    return np.frombuffer(value, dtype=dtype).copy() if len(value) else np.zeros(0, dtype)
 
 
 def store(data, tuning: Tuning) -> dict:
@@ -65,10 +90,13 @@ def store(data, tuning: Tuning) -> dict:
         data.attributes.new(name, BLENDER_TYPES[values.dtype], "POINT")
         # Fetched by name after new(): adding an attribute can move the others.
         data.attributes[name].data.foreach_set("value", values)
+    others = tuning.arrays()
+    for name, values in others.items():
+        data[name] = np.ascontiguousarray(values)
     meta = dict(tuning.meta())
     # The run's σ as the slider holds it (single precision).
-    return {**meta, NAMES_KEY: list(arrays), SENSITIVITY_KEY: float(np.float32(tuning.sigma)),
-            MIN_SHARPNESS_KEY: 0.0}
+    return {**meta, NAMES_KEY: list(arrays), ARRAYS_KEY: list(others),
+            SENSITIVITY_KEY: float(np.float32(tuning.sigma)), MIN_SHARPNESS_KEY: 0.0}
 
 
 def forget(data) -> bool:
@@ -79,6 +107,10 @@ def forget(data) -> bool:
         attr = data.attributes.get(name)
         if attr is not None:
             data.attributes.remove(attr)
+            found = True
+    for name in _stored_arrays(data):
+        if name in data:
+            del data[name]
             found = True
     if hasattr(data, "edges"):
         found = edge_marks.forget_run_marks(data) or found
@@ -97,7 +129,8 @@ def is_stored(obj) -> bool:
         if attr is None or attr.domain != "POINT" or attr.data_type not in NUMPY_TYPES \
                 or len(attr.data) != n:
             return False
-    return True
+    return ARRAYS_KEY in summary and all(
+        getattr(data.get(name), "typecode", None) in ARRAY_TYPES for name in summary[ARRAYS_KEY])
 
 
 def stored(obj) -> Tuning | None:
@@ -114,9 +147,10 @@ def stored(obj) -> Tuning | None:
         values = np.zeros(n, dtype=NUMPY_TYPES[attr.data_type])
         attr.data.foreach_get("value", values)
         arrays[name] = values
+    others = {name: _array(data, name) for name in summary[ARRAYS_KEY]}
     try:
-        return Tuning.from_stored(arrays, summary)
-    except KeyError:  # stored by another version of core: run Detect again
+        return Tuning.from_stored(arrays, others, summary)
+    except (KeyError, ValueError, TypeError):  # another version's, or damaged: run Detect again
         return None
 
 
