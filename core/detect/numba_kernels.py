@@ -287,6 +287,22 @@ def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start
 
 
 @njit
+def _component_scratch(n):
+    """The work arrays of _components for n lines."""
+    return (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
+            np.empty(n + 1, dtype=np.int64), np.empty(n, dtype=np.int64),
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+
+
+@njit
+def _linkage_scratch(n):
+    """The work arrays of _average_linkage for n lines."""
+    return (np.empty((n, n)), np.empty(n), np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 3)))
+
+
+@njit
 def cluster_labels(lines, valid, sigma, out):
     """out[b, t] = the smallest line index of line t's cluster, -1 for
     invalid lines: average linkage of each point's valid lines under the
@@ -296,20 +312,8 @@ def cluster_labels(lines, valid, sigma, out):
     joining lines within σ (no cluster at the cut spans two); a component
     whose every pair is within σ is one cluster, the rest are clustered."""
     B, n = valid.shape
-    parent = np.empty(n, dtype=np.int64)
-    edges = np.empty(n, dtype=np.int64)
-    members = np.empty(n, dtype=np.int64)
-    comp_size = np.empty(n, dtype=np.int64)
-    start = np.empty(n + 1, dtype=np.int64)
-    fill = np.empty(n, dtype=np.int64)
-    comp_of = np.empty(n, dtype=np.int64)
-    edge_count = np.empty(n, dtype=np.int64)
-    D = np.empty((n, n))
-    weight = np.empty(n)
-    active = np.empty(n, dtype=np.bool_)
-    chain = np.empty(n, dtype=np.int64)
-    root = np.empty(n, dtype=np.int64)
-    merged = np.empty((n, 3))
+    parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
+    D, weight, active, chain, root, merged = _linkage_scratch(n)
     for b in range(B):
         # Pairs within σ: cos >= cos σ, with the same slack as the numpy path.
         limit = math.cos(min(sigma[b], math.pi / 2)) - COSINE_SLACK
@@ -339,24 +343,12 @@ def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, coun
     point b joins the clusters labelled mx[b, j] and my[b, j] (each its
     smallest line, mx the smaller) at height mh[b, j]; count[b] merges, of
     which the first first[b] are at most ``low``; base[b] and mid[b] the
-    labels cut at low and at centre (-1 for invalid lines). Average linkage is reducible, so its
-    clusters cut at any σ up to sigma are those of the merges up to σ: one
-    dendrogram gives every cut."""
+    labels cut at low and at centre (-1 for invalid lines). Average linkage
+    is reducible, so its clusters cut at any σ up to sigma are those of the
+    merges up to σ: one dendrogram gives every cut."""
     B, n = valid.shape
-    parent = np.empty(n, dtype=np.int64)
-    edges = np.empty(n, dtype=np.int64)
-    members = np.empty(n, dtype=np.int64)
-    comp_size = np.empty(n, dtype=np.int64)
-    start = np.empty(n + 1, dtype=np.int64)
-    fill = np.empty(n, dtype=np.int64)
-    comp_of = np.empty(n, dtype=np.int64)
-    edge_count = np.empty(n, dtype=np.int64)
-    D = np.empty((n, n))
-    weight = np.empty(n)
-    active = np.empty(n, dtype=np.bool_)
-    chain = np.empty(n, dtype=np.int64)
-    root = np.empty(n, dtype=np.int64)
-    merged = np.empty((n, 3))
+    parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
+    D, weight, active, chain, root, merged = _linkage_scratch(n)
     ax = np.empty(n, dtype=np.int64)
     ay = np.empty(n, dtype=np.int64)
     ah = np.empty(n)
