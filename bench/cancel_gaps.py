@@ -2,9 +2,11 @@
 least every 0.2 s of work) and how long the run takes, on a noisy cube with a
 hole at several densities, with the paper's 0.4 % jitter and, on the densest,
 3 % (noise so heavy that the run takes the projection and the widest strided
-neighbourhoods of core/detect/noise.py). A benchmark that prints figures, not a test.
+neighbourhoods of core/detect/noise.py). ``--tuning``: the runs find the
+answer for live tuning too, as Blender's Detect does by default
+(core/detect/tuning.py). A benchmark that prints figures, not a test.
 
-    .venv/bin/python bench/cancel_gaps.py [SPACING ...]
+    .venv/bin/python bench/cancel_gaps.py [--tuning] [SPACING ...]
 """
 
 import os
@@ -19,7 +21,7 @@ from core import detect  # noqa: E402
 from core.evaluation import shapes  # noqa: E402
 
 
-def main(runs):
+def main(runs, tuning=False):
     print(f"{'points':>8} {'noise %':>7} {'seconds':>8} {'polls':>6} {'max gap s':>9} "
           f"{'p99 gap s':>9}")
     for spacing, percent in runs:
@@ -33,7 +35,7 @@ def main(runs):
             return False
 
         t0 = time.perf_counter()
-        detect(points, cancel=cancel)
+        detect(points, cancel=cancel, tuning=tuning)
         t1 = time.perf_counter()
         gaps = np.diff([t0, *stamps, t1])
         print(f"{len(points):8d} {percent:7.1f} {t1 - t0:8.2f} {len(stamps):6d} {gaps.max():9.3f} "
@@ -41,5 +43,7 @@ def main(runs):
 
 
 if __name__ == "__main__":
-    given = [(float(s), 0.4) for s in sys.argv[1:]]
-    main(given or [(0.25, 0.4), (0.12, 0.4), (0.08, 0.4), (0.08, 3.0)])
+    args = sys.argv[1:]
+    tuned = "--tuning" in args
+    given = [(float(s), 0.4) for s in args if s != "--tuning"]
+    main(given or [(0.25, 0.4), (0.12, 0.4), (0.08, 0.4), (0.08, 3.0)], tuned)

@@ -20,30 +20,22 @@ class Cancelled(Exception):
 class Progress:
     def __init__(self, callback: Optional[Callable[[float], None]] = None,
                  cancel: Optional[Callable[[], bool]] = None,
-                 poll_seconds: float = 0.05, share: float = 1.0):
+                 poll_seconds: float = 0.05):
         self._callback = callback
         self._cancel = cancel
         self._poll = poll_seconds
         self._last = time.monotonic()
         self._done = 0.0
         self._span = (0.0, 1.0)
-        self._share = share
 
     def stage(self, start: float, end: float) -> None:
-        """The next ticks' fractions are mapped into [start, end] of the
-        whole run (of its first ``share``, see :meth:`reshare`)."""
+        """The next ticks' fractions are mapped into [start, end] of the whole run."""
         self._span = (start, end)
         self.tick(0.0, force=True)
 
-    def reshare(self, share: float) -> None:
-        """Stages map into the first ``share`` of the bar from now on: a run
-        with a further step after its usual end (the live-tuning sweep) gives
-        the usual stages the first part."""
-        self._share = share
-
     @property
     def span(self) -> tuple[float, float]:
-        """The current stage's [start, end], as :meth:`stage` was given them."""
+        """The current stage's [start, end] of the whole run."""
         return self._span
 
     def tick(self, fraction: float = 0.0, force: bool = False) -> None:
@@ -55,7 +47,7 @@ class Progress:
             raise Cancelled("cancelled by the caller")
         if self._callback is not None:
             a, b = self._span
-            done = self._share * (a + (b - a) * min(max(fraction, 0.0), 1.0))
+            done = a + (b - a) * min(max(fraction, 0.0), 1.0)
             if done > self._done:
                 self._done = done
             self._callback(self._done)
@@ -68,7 +60,7 @@ class Progress:
         return call_polling(lambda: fn(*args, **kwargs), self.tick, self._poll)
 
     def finish(self) -> None:
-        self._span, self._share = (1.0, 1.0), 1.0
+        self._span = (1.0, 1.0)
         self.tick(1.0, force=True)
 
 

@@ -34,9 +34,6 @@ from .tuning import RANGE, Tuning
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
 
-#: The share of the progress bar of a run's usual steps when it sweeps σ for
-#: live tuning too.
-TUNED_SHARE = 0.3
 #: (point, σ) pairs per block of the gap filling's sweep: K neighbours' 3
 #: coordinates each, a few MiB.
 FILL_PAIRS = 16384
@@ -61,7 +58,7 @@ class DetectionResult:
     sigma: np.ndarray
     seconds: float
     params: Parameters
-    #: The answer over a grid of σ (core/detect/tuning.py), when asked for.
+    #: The answer at every σ from σ/2 to 2σ (core/detect/tuning.py), when asked for.
     tuning: Optional[Tuning] = None
 
     @property
@@ -216,8 +213,8 @@ def detect(points, params: Parameters = Parameters(),
     raises :class:`Cancelled` and returns nothing.
     workers: threads to use, None for every core the process may use
     (core/threads.worker_count); the result is the same for any count.
-    tuning: also test the cloud over a grid of σ around ``params.sigma``,
-    for live tuning (core/detect/tuning.py), into ``DetectionResult.tuning``.
+    tuning: also find each point's answer at every σ from σ/2 to 2σ, for
+    live tuning (core/detect/tuning.py), into ``DetectionResult.tuning``.
     Raises ValueError (one line) for bad input: wrong shape, non-finite
     coordinates, fewer than k+1 points, bad parameters.
     """
@@ -227,9 +224,7 @@ def detect(points, params: Parameters = Parameters(),
     if len(given) < params.k + 1:
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
                          f"{params.k + 1}")
-    # The sweep of live tuning tests the non-flat points about as often as
-    # the grid has values: it gets most of the bar.
-    prog = Progress(progress, cancel, share=TUNED_SHARE if tuning else 1.0)
+    prog = Progress(progress, cancel)
     workers = worker_count(workers)
     # Not a daemon: a process that ends while numba compiles must wait for
     # it, since an interpreter torn down under a running compile can crash.
@@ -335,10 +330,8 @@ def detect(points, params: Parameters = Parameters(),
         sigma_used[folds] = sig[0]
     swept = None
     if tuning:
-        prog.reshare(1.0)
-        prog.stage(TUNED_SHARE, 1.0)
         swept = _sweep(first, flips, low, high, params, (features, kind, angle), fill, frame,
-                       plain, spacing, fold_set)
+                       plain, spacing, fold_set, prog.tick)
     prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
@@ -384,7 +377,7 @@ def _tuning_range(params: Parameters, floor: dict) -> tuple[float, float]:
 
 
 def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, plain,
-           spacing, fold_set) -> Tuning:
+           spacing, fold_set, tick) -> Tuning:
     """The run's answer at every σ from σ/RANGE to σ·RANGE
     (core/detect/tuning.py).
 
@@ -393,7 +386,7 @@ def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, 
     [low, high] (None: the range is one σ, the noise floor's); run: the
     run's (features, kind, angle); fill: whether the run filled gaps (on
     ``plain``, its plain kNN); fold_set: the fold test's points (σ plays no
-    part in it), or None.
+    part in it), or None; tick: the run's progress tick (cancel).
     """
     run_features, run_kind, run_angle = run
     base = first.is_feature.copy()
@@ -413,7 +406,7 @@ def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, 
                                  params.method)
     if fill:
         base, point, at, kind, angle = _fill_flips(frame, plain, spacing, params, base, point,
-                                                   at, kind, angle, low, high)
+                                                   at, kind, angle, low, high, tick)
     if fold_set is not None:
         keep = ~fold_set[point]
         point, at = point[keep], at[keep]
@@ -440,7 +433,7 @@ def _state(base, point, at, offsets, low, high, who, sigma):
 
 
 def _fill_flips(frame, plain, spacing, params: Parameters, base, point, at, kind, angle,
-                low, high):
+                low, high, tick):
     """The first pass's flips turned into those of the gap-filled answer
     (core/detect/gap_fill.py): a point that may be filled is tested at the
     range's start and at every flip of its own and of its neighbours, the
@@ -471,6 +464,7 @@ def _fill_flips(frame, plain, spacing, params: Parameters, base, point, at, kind
     ask_q, ask_at = pairs[:, 0].astype(np.int64), pairs[:, 1]
     final = np.empty(len(ask_q), dtype=bool)
     for a in range(0, len(ask_q), FILL_PAIRS):
+        tick()
         r = slice(a, a + FILL_PAIRS)
         who, sigma = q[ask_q[r]], ask_at[r]
         own = _state(base, point, at, offsets, low, high, who, sigma)
