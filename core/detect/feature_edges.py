@@ -48,25 +48,26 @@ def feature_tangents(points: np.ndarray, is_feature: np.ndarray, kind: np.ndarra
     if len(feat) < 3:
         return tangents
     fp = p[feat]
-    tree = cKDTree(fp)
-    # The spacing of the feature points themselves: along a line of samples
-    # the nearest other feature point is one spacing away.
-    d, _ = tree.query(fp, k=2, workers=-1)
-    spacing = float(np.median(d[:, 1]))
-    if spacing <= 0:
-        return tangents
     edge_rows = np.flatnonzero(kind[feat] == KIND_EDGE)
     if len(edge_rows) == 0:
         return tangents
+    # One query serves both: the nearest other feature point (the spacing
+    # of the feature points themselves: along a line of samples it is one
+    # spacing away) and the edge points' neighbourhoods. A slider of live
+    # tuning waits for this on every step (docs/results.md, Live tuning).
     k = min(len(feat), 16)
-    dist, idx = tree.query(fp[edge_rows], k=k, workers=-1)
+    dist, idx = cKDTree(fp).query(fp, k=k, workers=-1)
+    spacing = float(np.median(dist[:, 1]))
+    if spacing <= 0:
+        return tangents
+    dist, idx = dist[edge_rows], idx[edge_rows]
     near = dist <= radius_in_spacings * spacing
     offsets = fp[idx] - fp[edge_rows][:, None, :]
     w = near.astype(np.float64)
     count = w.sum(axis=1)
     mean = (offsets * w[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
     centred = (offsets - mean[:, None, :]) * w[..., None]
-    cov = np.einsum("nki,nkj->nij", centred, centred)
+    cov = np.matmul(centred.transpose(0, 2, 1), centred)
     vals, vecs = np.linalg.eigh(cov)
     axis = vecs[:, :, 2]
     line_like = (count >= 3) & (vals[:, 1] <= max_spread_ratio * np.maximum(vals[:, 2], 1e-300))
