@@ -26,6 +26,8 @@ there and says why (:func:`state`, :func:`note`).
 
 from __future__ import annotations
 
+import math
+
 import bpy
 from bpy.props import FloatProperty, PointerProperty
 
@@ -44,6 +46,9 @@ NOTES = {
 }
 #: Shown while the slider is past the stored range's ends, where it holds there.
 BEYOND_RANGE = "Beyond the stored range: run Detect at this σ for more"
+#: Shown while the slider is below the noise floor's σ (in degrees, as the
+#: slider shows σ), where a run raises σ to it, so that nothing changes.
+BELOW_FLOOR = "Below the noise floor ({:.2f}°): σ is raised to it, so nothing changes"
 #: The range's ends are a float32 slider's rounding away from their values.
 _RANGE_SLACK = 1e-5
 
@@ -67,10 +72,14 @@ def note(obj, current: str) -> str | None:
     """The line the panel shows under the sliders in state ``current``, or None."""
     if current != READY:
         return NOTES.get(current)
-    span = (object_data.summary_of(obj) or {}).get("tuning_range")
+    summary = object_data.summary_of(obj) or {}
+    span = summary.get("tuning_range")
     s = getattr(obj, live_results.CONTROLS).sensitivity
     if span and not span[0] * (1 - _RANGE_SLACK) <= s <= span[1] * (1 + _RANGE_SLACK):
         return BEYOND_RANGE
+    floor = float(summary.get("tuning_floor", 0.0))
+    if s < floor * (1 - _RANGE_SLACK):
+        return BELOW_FLOOR.format(math.degrees(floor))
     return None
 
 

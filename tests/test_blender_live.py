@@ -397,6 +397,25 @@ def test_the_slider_beyond_the_stored_range_says_so(blank, addon):
     assert all(np.array_equal(a, b) for a, b in zip(at_end, _results(obj), strict=True))
 
 
+def test_the_slider_below_the_noise_floor_says_so(blank, addon):
+    """On a noisy cloud a run raises σ to its noise floor's: below it the
+    slider changes nothing, and the panel's note says why."""
+    bpy = blank
+    points, _ = shapes.random_box(4000, seed=3)
+    obj = cloud_object(bpy, "Noisy", shapes.jitter(points, 0.3, seed=3))
+    _detect(bpy, sigma=0.1)
+    live = addon.operators.live_tuning
+    floor = obj.data["sharp_features_summary"]["tuning_floor"]
+    assert 0.05 < floor < 0.2
+    obj.sharp_features.sensitivity = 0.06
+    low = _results(obj)
+    assert live.note(obj, live.READY).startswith("Below the noise floor")
+    obj.sharp_features.sensitivity = floor * 0.99
+    assert all(np.array_equal(a, b) for a, b in zip(low, _results(obj), strict=True))
+    obj.sharp_features.sensitivity = 0.19
+    assert live.note(obj, live.READY) is None
+
+
 def test_a_rerun_replaces_the_stored_answer(blank, addon):
     bpy = blank
     obj, _, _ = _ridge_sheet_cloud(bpy)

@@ -96,7 +96,7 @@ def test_the_stored_form_gives_the_same_answer(tuned_global):
     for s in (0.04, 0.07, 0.1, 0.13, 0.3):
         for a, b in zip(back.live(s, 20.0), t.live(s, 20.0), strict=True):
             assert np.array_equal(a, b)
-    assert set(t.meta()) == {"tuning_range", "tuning_sigma", "tuning_method"}
+    assert set(t.meta()) == {"tuning_range", "tuning_sigma", "tuning_method", "tuning_floor"}
     assert {v.dtype for v in t.attributes().values()} == {np.dtype(np.int8), np.dtype(np.float32)}
     broken = dict(t.arrays())
     broken[PREFIX + "offsets"] = broken[PREFIX + "offsets"][:-1]
@@ -123,3 +123,19 @@ def test_copies_of_a_point_get_its_answer(noisy_box):
     for s in (0.05, 0.08, 0.17):
         f = tuned.features(s)
         assert np.array_equal(f[len(noisy_box):], f[:500])
+
+
+def test_below_the_noise_floor_nothing_changes(tuned_global):
+    """A run raises σ to the noise floor's (core/detect/noise.py); the
+    stored answer says where that is, and is one set below it."""
+    params, tuned = tuned_global
+    t = tuned.tuning
+    assert t.low < t.floor < t.high
+    below = [t.features(s) for s in np.linspace(t.low, t.floor * 0.999, 5)]
+    assert all(np.array_equal(b, below[0]) for b in below)
+    assert np.array_equal(below[0], t.features(t.floor))
+
+
+def test_an_exact_cloud_has_no_noise_floor():
+    points, _ = shapes.cube(20)
+    assert detect(points, Parameters(method="global"), tuning=True).tuning.floor == 0.0

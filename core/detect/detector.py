@@ -330,8 +330,8 @@ def detect(points, params: Parameters = Parameters(),
         sigma_used[folds] = sig[0]
     swept = None
     if tuning:
-        swept = _sweep(first, flips, low, high, params, (features, kind, angle), fill, frame,
-                       plain, spacing, fold_set, prog.tick)
+        swept = _sweep(first, flips, low, high, floor, params, (features, kind, angle), fill,
+                       frame, plain, spacing, fold_set, prog.tick)
     prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
@@ -376,19 +376,21 @@ def _tuning_range(params: Parameters, floor: dict) -> tuple[float, float]:
     return (max(params.sigma / RANGE, floor_sigma), max(params.sigma * RANGE, floor_sigma))
 
 
-def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, plain,
+def _sweep(first, flips, low, high, floor, params: Parameters, run, fill: bool, frame, plain,
            spacing, fold_set, tick) -> Tuning:
     """The run's answer at every σ from σ/RANGE to σ·RANGE
     (core/detect/tuning.py).
 
     first: the first pass's Classification (its ``flat`` holds at every σ);
     flips: sigma_sweep.first_pass_flips of its points that are not flat over
-    [low, high] (None: the range is one σ, the noise floor's); run: the
+    [low, high] (None: the range is one σ, the noise floor's); floor: the
+    noise floor ν(k) by k (σ is never below noise_factor·ν(k)); run: the
     run's (features, kind, angle); fill: whether the run filled gaps (on
     ``plain``, its plain kNN); fold_set: the fold test's points (σ plays no
     part in it), or None; tick: the run's progress tick (cancel).
     """
     run_features, run_kind, run_angle = run
+    floor_sigma = params.noise_factor * floor[params.k]
     base = first.is_feature.copy()
     kind, angle = first.kind.copy(), first.angle.copy()
     point, at = np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -403,7 +405,7 @@ def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, 
         keep = np.isin(point, np.flatnonzero(follow))
         base = np.where(follow, base, run_features)
         return Tuning.from_flips(base, run_kind, run_angle, point[keep], at[keep], params.sigma,
-                                 params.method)
+                                 params.method, floor_sigma)
     if fill:
         base, point, at, kind, angle = _fill_flips(frame, plain, spacing, params, base, point,
                                                    at, kind, angle, low, high, tick)
@@ -416,7 +418,8 @@ def _sweep(first, flips, low, high, params: Parameters, run, fill: bool, frame, 
     # The run's own kind and angle where it found a feature.
     kind = np.where(run_features, run_kind, kind)
     angle = np.where(run_features, run_angle, angle)
-    return Tuning.from_flips(base, kind, angle, point, at, params.sigma, params.method)
+    return Tuning.from_flips(base, kind, angle, point, at, params.sigma, params.method,
+                             floor_sigma)
 
 
 def _state(base, point, at, offsets, low, high, who, sigma):

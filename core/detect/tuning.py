@@ -47,7 +47,9 @@ PREFIX = "sharp_tuning_"
 class Tuning:
     """The stored answer over [low, high] (see the module docstring).
 
-    low, high, sigma: radians (sigma the run's); method: the run's;
+    low, high, sigma: radians (sigma the run's); method: the run's; floor:
+    the σ the noise floor raises every lower σ to (radians, 0 on an exact
+    cloud: core/detect/noise.py), below which the answer does not change;
     base (N,) bool; kind (N,) int8; angle (N,) float32; points (P,) int32;
     offsets (P + 1,) int32; flips (T,) float64.
     """
@@ -55,6 +57,7 @@ class Tuning:
     high: float
     sigma: float
     method: str
+    floor: float
     base: np.ndarray
     kind: np.ndarray
     angle: np.ndarray
@@ -63,14 +66,15 @@ class Tuning:
     flips: np.ndarray
 
     @classmethod
-    def from_flips(cls, base, kind, angle, point, at, sigma: float, method: str) -> "Tuning":
+    def from_flips(cls, base, kind, angle, point, at, sigma: float, method: str,
+                   floor: float = 0.0) -> "Tuning":
         """From the flips as (T,) pairs ``point`` and ``at`` in any order."""
         order = np.lexsort((at, point))
         point, at = np.asarray(point)[order], np.asarray(at, dtype=np.float64)[order]
         points, counts = np.unique(point, return_counts=True)
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         return cls(low=sigma / RANGE, high=sigma * RANGE, sigma=float(sigma), method=method,
-                   base=np.asarray(base, dtype=bool), kind=np.asarray(kind, dtype=np.int8),
+                   floor=float(floor), base=np.asarray(base, dtype=bool), kind=np.asarray(kind, dtype=np.int8),
                    angle=np.asarray(angle, dtype=np.float32), points=points.astype(np.int32),
                    offsets=offsets, flips=at)
 
@@ -87,7 +91,7 @@ class Tuning:
         first = np.repeat(start[index[mine]], c)
         within = np.arange(len(rows)) - np.repeat(np.cumsum(c) - c, c)
         return Tuning.from_flips(self.base[index], self.kind[index], self.angle[index], rows,
-                                 self.flips[first + within], self.sigma, self.method)
+                                 self.flips[first + within], self.sigma, self.method, self.floor)
 
     def attributes(self) -> dict[str, np.ndarray]:
         """The per-point arrays to store (N each), by name."""
@@ -102,7 +106,8 @@ class Tuning:
     def meta(self) -> dict:
         """The run-wide values to store (plain floats and strings)."""
         return {"tuning_range": [float(self.low), float(self.high)],
-                "tuning_sigma": float(self.sigma), "tuning_method": self.method}
+                "tuning_sigma": float(self.sigma), "tuning_method": self.method,
+                "tuning_floor": float(self.floor)}
 
     @classmethod
     def from_stored(cls, attributes: dict, arrays: dict, meta: dict) -> "Tuning":
@@ -110,7 +115,7 @@ class Tuning:
         one is missing, ValueError when their sizes disagree."""
         low, high = (float(v) for v in meta["tuning_range"])
         out = cls(low=low, high=high, sigma=float(meta["tuning_sigma"]),
-                  method=str(meta["tuning_method"]),
+                  method=str(meta["tuning_method"]), floor=float(meta["tuning_floor"]),
                   base=np.asarray(attributes[PREFIX + "base"]).astype(bool),
                   kind=np.asarray(attributes[PREFIX + "kind"], dtype=np.int8),
                   angle=np.asarray(attributes[PREFIX + "angle"], dtype=np.float32),
