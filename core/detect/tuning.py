@@ -19,7 +19,7 @@ the run's later steps are followed from it:
   first-pass candidate at the slider's σ; the run's other features (kept
   at k_min, gap-filled, folds) stay. So the slider thins the run's
   features towards larger σ and gives them back towards smaller, never
-  adding a point the refinement did not accept (docs/method.md, Live
+  adding a point the refinement did not accept (docs/results.md, Live
   tuning, measures how near that comes to a fresh adaptive run at σ).
 
 What is stored, per point (N): ``base`` the answer at the range's low end;
