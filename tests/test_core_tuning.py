@@ -139,3 +139,13 @@ def test_below_the_noise_floor_nothing_changes(tuned_global):
 def test_an_exact_cloud_has_no_noise_floor():
     points, _ = shapes.cube(20)
     assert detect(points, Parameters(method="global"), tuning=True).tuning.floor == 0.0
+
+
+def test_more_clusters_than_the_default_tune_exactly(noisy_box):
+    """The faces' separations are as many as max_clusters allows (its
+    pairs), not the default's 10."""
+    params = Parameters(method="global", k=16, max_clusters=5)
+    tuned = detect(noisy_box, params, tuning=True).tuning
+    for s in (0.13, 0.171):
+        fresh = detect(noisy_box, dataclasses.replace(params, sigma=s))
+        assert np.array_equal(tuned.features(s), fresh.is_feature)

@@ -52,16 +52,22 @@ def significant_clusters(labels: np.ndarray, valid: np.ndarray, min_share: float
     of those is significant.
     """
     sizes = cluster_sizes(labels, valid)
-    n_valid = valid.sum(axis=1)
-    # A face needs at least three neighbours besides p, hence three lines.
-    need = np.maximum(min_share * n_valid, 3.0)
-    need = np.maximum(need, min_relative * sizes.max(axis=1))[:, None]
-    significant = sizes >= need
+    significant = counted_sizes(sizes, valid, min_share, min_relative)
     count = significant.sum(axis=1)
     m = min(max_keep, sizes.shape[1])
     top = np.argsort(-sizes, axis=1, kind="stable")[:, :m]
     top_ok = np.take_along_axis(significant, top, axis=1)
     return count, top, top_ok
+
+
+def counted_sizes(sizes: np.ndarray, valid: np.ndarray, min_share: float,
+                  min_relative: float) -> np.ndarray:
+    """(B, n) whether each cluster of size ``sizes`` (B, n; cluster_sizes)
+    counts, by the rule of :func:`significant_clusters`."""
+    # A face needs at least three neighbours besides p, hence three lines.
+    need = np.maximum(min_share * valid.sum(axis=1), 3.0)
+    need = np.maximum(need, min_relative * sizes.max(axis=1))[:, None]
+    return sizes >= need
 
 
 def face_votes(labels: np.ndarray, valid: np.ndarray, top: np.ndarray,
@@ -182,10 +188,16 @@ def distinct_face_mask(normals: np.ndarray, faces: np.ndarray, min_angle: float)
     duplicate = np.zeros_like(faces)
     for b in range(1, m):
         for a in range(b):
-            cos = np.abs(np.einsum("bd,bd->b", normals[:, a], normals[:, b]))
-            close = np.arccos(np.clip(cos, 0.0, 1.0)) < min_angle
+            close = line_angle(normals[:, a], normals[:, b]) < min_angle
             duplicate[:, b] |= faces[:, a] & ~duplicate[:, a] & faces[:, b] & close
     return faces & ~duplicate
+
+
+def line_angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(B,) the angle (radians, 0 to π/2) between the lines along the unit
+    vectors u and v (B, 3) each."""
+    cos = np.abs(np.einsum("bd,bd->b", u, v))
+    return np.arccos(np.clip(cos, 0.0, 1.0))
 
 
 def dihedral_angles(offsets: np.ndarray, normals: np.ndarray, top_ok: np.ndarray,

@@ -25,6 +25,7 @@ from .analysis import (
     face_one_sided,
     face_planes,
     face_votes,
+    line_angle,
     significant_clusters,
 )
 from .clustering import cluster_lines
@@ -132,7 +133,7 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
     their Gauss maps, labels (B, n) the clusters at σ (a float, or (B,) one
     per point); writes the features into result's arrays at ``out`` (B,).
 
-    separations (B, SEPARATIONS), when given, gets each point's angles
+    separations (B, separation_columns(params)), when given, gets each point's angles
     between its candidate faces' directions (radians, NaN for none): the
     only values that σ is compared with once the clusters are fixed
     (``edge_min_angle_factor``·σ and ``corner_min_angle_factor``·σ)."""
@@ -186,24 +187,19 @@ def _rows(sigma, which):
     return sigma if np.ndim(sigma) == 0 else sigma[which]
 
 
-#: Columns of the separations that _analyse reports: the pairs of the
-#: max_clusters + 1 candidate faces it keeps, at the default of 4.
-SEPARATIONS = 10
+def separation_columns(params: Parameters) -> int:
+    """The columns of the separations that _analyse reports: the pairs of
+    the max_clusters + 1 candidate faces it keeps (10 at the default 4)."""
+    m = params.max_clusters + 1
+    return m * (m - 1) // 2
 
 
 def _pair_angles(normals: np.ndarray) -> np.ndarray:
-    """(B, SEPARATIONS) the angles (radians) between each pair of the B
-    points' m face directions (B, m, 3), as analysis.distinct_face_mask
-    measures them; NaN in the columns beyond the pairs."""
-    B, m, _ = normals.shape
-    out = np.full((B, max(SEPARATIONS, m * (m - 1) // 2)), np.nan)
-    col = 0
-    for b in range(1, m):
-        for a in range(b):
-            cos = np.abs(np.einsum("bd,bd->b", normals[:, a], normals[:, b]))
-            out[:, col] = np.arccos(np.clip(cos, 0.0, 1.0))
-            col += 1
-    return out
+    """(B, m(m-1)/2) the angles (radians) between each pair of the B points'
+    m face directions (B, m, 3), in analysis.distinct_face_mask's order."""
+    m = normals.shape[1]
+    return np.stack([line_angle(normals[:, a], normals[:, b])
+                     for b in range(1, m) for a in range(b)], axis=1)
 
 
 def _face_tests(offsets, votes, faces, normals, planes, h, params: Parameters, progress):

@@ -29,7 +29,8 @@ from scipy.cluster.hierarchy import linkage
 from ..progress import Progress
 from ..threads import for_each_block
 from . import kernels
-from .classify import SEPARATIONS, Classification, _analyse, block_size
+from .analysis import counted_sizes
+from .classify import Classification, _analyse, block_size, separation_columns
 from .clustering import cluster_sizes
 from .gauss_map import line_distances, triangle_lines
 from .parameters import Parameters
@@ -145,9 +146,7 @@ def _counted_labels(labels: np.ndarray, valid: np.ndarray, params: Parameters) -
     (analysis.significant_clusters' rule), -1 elsewhere: the clusters that
     the analysis reads."""
     sizes = cluster_sizes(np.maximum(labels, 0), valid)
-    need = np.maximum(params.min_cluster_share * valid.sum(axis=1), 3.0)
-    need = np.maximum(need, params.min_cluster_relative * sizes.max(axis=1))
-    counted = sizes >= need[:, None]
+    counted = counted_sizes(sizes, valid, params.min_cluster_share, params.min_cluster_relative)
     ok = valid & np.take_along_axis(counted, np.maximum(labels, 0), axis=1)
     return np.where(ok, labels, -1)
 
@@ -165,17 +164,18 @@ def _block_flips(points, neighbours, spacing, which, block, k, low, high, centre
                                                        progress)
     scratch = Classification(np.zeros(B, dtype=bool), np.zeros(B, dtype=np.int8),
                              np.full(B, 180.0, dtype=np.float32), np.zeros(B, dtype=bool))
-    separations = np.full((B, SEPARATIONS), np.nan)
+    columns = separation_columns(params)
+    separations = np.full((B, columns), np.nan)
     rows = np.arange(B)
 
     def test(redo, sigma, clusters):
         scratch.is_feature[redo] = False
         scratch.kind[redo] = 0
         scratch.angle[redo] = 180.0
-        seps = np.full((len(redo), SEPARATIONS), np.nan)
+        seps = np.full((len(redo), columns), np.nan)
         _analyse(points, spacing, nbr[redo], centres[redo], lines[redo], valid[redo],
                  clusters[redo], redo, k, sigma, params, scratch, progress, separations=seps)
-        separations[redo] = seps[:, :SEPARATIONS]
+        separations[redo] = seps
 
     test(rows, np.full(B, float(low)), labels)
     state = scratch.is_feature.copy()
@@ -230,15 +230,12 @@ def _block_flips(points, neighbours, spacing, which, block, k, low, high, centre
         angle[a + take] = scratch.angle[take]
     # The test at the centre itself, for the points that are features there
     # (the flips say which; the others are none at the centre either).
-    passed = np.zeros(B, dtype=np.int64)
     flipped = np.concatenate(flip_rows) if flip_rows else np.zeros(0, dtype=np.int64)
     flipped_at = np.concatenate(flip_at) if flip_at else np.zeros(0)
-    np.add.at(passed, flipped[flipped_at <= centre], 1)
+    passed = np.bincount(flipped[flipped_at <= centre], minlength=B)
     there = np.flatnonzero(start[a:b] ^ (passed % 2 == 1))
     if there.size:
         test(there, float(centre), mid)
         for name in ("is_feature", "kind", "angle"):
             getattr(central, name)[a + there] = getattr(scratch, name)[there]
-    rows_out = np.concatenate(flip_rows) + a if flip_rows else np.zeros(0, dtype=np.int64)
-    at_out = np.concatenate(flip_at) if flip_at else np.zeros(0)
-    return rows_out, at_out
+    return flipped + a, flipped_at
