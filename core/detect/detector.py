@@ -30,7 +30,7 @@ from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame,
 from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, project_to_local_planes
 from .parameters import Parameters
 from .sigma_sweep import first_pass_flips
-from .tuning import RANGE, Tuning
+from .tuning import RANGE, Tuning, gather
 
 __all__ = ["detect", "DetectionResult", "Cancelled"]
 
@@ -261,11 +261,13 @@ def detect(points, params: Parameters = Parameters(),
                                                                    nominal, params, prog,
                                                                    workers)
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
-    flatness = max(np.radians(params.flatness_deg), params.noise_factor * floor[params.k])
+    # σ and the flatness threshold are never below the noise floor's angle.
+    floor_sigma = params.noise_factor * floor[params.k]
+    flatness = max(np.radians(params.flatness_deg), floor_sigma)
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers)
     everyone = np.arange(n)
-    low, high = _tuning_range(params, floor)
+    low, high = _tuning_range(params, floor_sigma)
     flips = None
     if tuning and high > low:
         # The sweep tests the points that are not flat at every σ of the
@@ -330,8 +332,8 @@ def detect(points, params: Parameters = Parameters(),
         sigma_used[folds] = sig[0]
     swept = None
     if tuning:
-        swept = _sweep(first, flips, low, high, floor, params, (features, kind, angle), fill,
-                       frame, plain, spacing, fold_set, prog.tick)
+        swept = _sweep(first, flips, low, high, floor_sigma, params, (features, kind, angle),
+                       fill, frame, plain, spacing, fold_set, prog.tick)
     prog.finish()
     if copies is not None:  # every copy of a point gets that point's result
         features, kind, angle = features[copies], kind[copies], angle[copies]
@@ -368,29 +370,27 @@ def _with_gaps(frame, detected, plain, spacing, params: Parameters, fill: bool):
     return features, source
 
 
-def _tuning_range(params: Parameters, floor: dict) -> tuple[float, float]:
+def _tuning_range(params: Parameters, floor_sigma: float) -> tuple[float, float]:
     """The σ range of live tuning (core/detect/tuning.py), as the first
     pass sees it: σ/RANGE to σ·RANGE, each raised to the noise floor's σ as
     a run raises its σ (detect())."""
-    floor_sigma = params.noise_factor * floor[params.k]
     return (max(params.sigma / RANGE, floor_sigma), max(params.sigma * RANGE, floor_sigma))
 
 
-def _sweep(first, flips, low, high, floor, params: Parameters, run, fill: bool, frame, plain,
-           spacing, fold_set, tick) -> Tuning:
+def _sweep(first, flips, low, high, floor_sigma, params: Parameters, run, fill: bool, frame,
+           plain, spacing, fold_set, tick) -> Tuning:
     """The run's answer at every σ from σ/RANGE to σ·RANGE
     (core/detect/tuning.py).
 
     first: the first pass's Classification (its ``flat`` holds at every σ);
     flips: sigma_sweep.first_pass_flips of its points that are not flat over
-    [low, high] (None: the range is one σ, the noise floor's); floor: the
-    noise floor ν(k) by k (σ is never below noise_factor·ν(k)); run: the
+    [low, high] (None: the range is one σ, the noise floor's); floor_sigma:
+    the σ the noise floor raises every lower σ to; run: the
     run's (features, kind, angle); fill: whether the run filled gaps (on
     ``plain``, its plain kNN); fold_set: the fold test's points (σ plays no
     part in it), or None; tick: the run's progress tick (cancel).
     """
     run_features, run_kind, run_angle = run
-    floor_sigma = params.noise_factor * floor[params.k]
     base = first.is_feature.copy()
     kind, angle = first.kind.copy(), first.angle.copy()
     point, at = np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -455,13 +455,10 @@ def _fill_flips(frame, plain, spacing, params: Parameters, base, point, at, kind
     if not q.size:
         return base, point, at, kind, angle
     K = plain.shape[1]
-    members = np.concatenate([q[:, None], plain[q]], axis=1)             # (Q, K+1)
-    c = count[members].ravel()
-    owner = np.repeat(np.repeat(np.arange(len(q)), K + 1), c)
-    first = np.repeat(offsets[members.ravel()], c)
-    within = np.arange(len(owner)) - np.repeat(np.cumsum(c) - c, c)
-    ask_q = np.concatenate([np.arange(len(q)), owner])
-    ask_at = np.concatenate([np.full(len(q), low), at[first + within]])
+    members = np.concatenate([q[:, None], plain[q]], axis=1).ravel()     # (Q·(K+1),)
+    owner, flip = gather(offsets[members], count[members])
+    ask_q = np.concatenate([np.arange(len(q)), owner // (K + 1)])
+    ask_at = np.concatenate([np.full(len(q), low), at[flip]])
     ask_at = np.minimum(ask_at, high)
     pairs = np.unique(np.stack([ask_q.astype(np.float64), ask_at], axis=1), axis=0)
     ask_q, ask_at = pairs[:, 0].astype(np.int64), pairs[:, 1]

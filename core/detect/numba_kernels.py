@@ -374,31 +374,36 @@ def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, coun
         # before it.
         for t in range(n):
             parent[t] = t
-        first[b] = m
-        cut = False
-        for j in range(m):
-            if ah[order[j]] > low and first[b] == m:
+        at_low = False
+        at_centre = False
+        for j in range(m + 1):
+            # Before merge j (or after the last), the cuts that fall here.
+            h = ah[order[j]] if j < m else np.inf
+            if not at_low and h > low:
+                at_low = True
                 first[b] = j
-                for t in range(n):
-                    base[b, t] = _find(parent, t) if valid[b, t] else -1
-            if ah[order[j]] > centre and not cut:
-                cut = True
-                for t in range(n):
-                    mid[b, t] = _find(parent, t) if valid[b, t] else -1
+                _cut_labels(parent, valid, b, base)
+            if not at_centre and h > centre:
+                at_centre = True
+                _cut_labels(parent, valid, b, mid)
+            if j == m:
+                break
             x, y = _find(parent, ax[order[j]]), _find(parent, ay[order[j]])
             if y < x:
                 x, y = y, x
             parent[y] = x
             mx[b, j] = x
             my[b, j] = y
-            mh[b, j] = ah[order[j]]
-        if first[b] == m:
-            for t in range(n):
-                base[b, t] = _find(parent, t) if valid[b, t] else -1
-        if not cut:
-            for t in range(n):
-                mid[b, t] = _find(parent, t) if valid[b, t] else -1
+            mh[b, j] = h
         count[b] = m
+
+
+@njit
+def _cut_labels(parent, valid, b, out):
+    """out[b, t] = the label of line t under the merges made so far (its
+    cluster's smallest line), -1 for invalid lines."""
+    for t in range(valid.shape[1]):
+        out[b, t] = _find(parent, t) if valid[b, t] else -1
 
 
 @njit

@@ -85,13 +85,9 @@ class Tuning:
         count[self.points] = np.diff(self.offsets)
         start = np.zeros(len(self.base), dtype=np.int64)
         start[self.points] = self.offsets[:-1]
-        mine = np.flatnonzero(count[index] > 0)
-        c = count[index[mine]]
-        rows = np.repeat(mine, c)
-        first = np.repeat(start[index[mine]], c)
-        within = np.arange(len(rows)) - np.repeat(np.cumsum(c) - c, c)
-        return Tuning.from_flips(self.base[index], self.kind[index], self.angle[index], rows,
-                                 self.flips[first + within], self.sigma, self.method, self.floor)
+        owner, flip = gather(start[index], count[index])
+        return Tuning.from_flips(self.base[index], self.kind[index], self.angle[index], owner,
+                                 self.flips[flip], self.sigma, self.method, self.floor)
 
     def attributes(self) -> dict[str, np.ndarray]:
         """The per-point arrays to store (N each), by name."""
@@ -154,3 +150,13 @@ class Tuning:
         kind = np.where(feature, self.kind, 0).astype(np.int8)
         angle = np.where(feature, self.angle, 180.0).astype(np.float32)
         return feature, kind, angle
+
+
+def gather(start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of a flat array, row by row: row i holds ``count[i]`` items from
+    ``start[i]`` (M,) each. Returns (owner, index), (T,) each: every item's
+    row and its place in the flat array, rows in order."""
+    count = np.asarray(count, dtype=np.int64)
+    owner = np.repeat(np.arange(len(count)), count)
+    within = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+    return owner, np.repeat(np.asarray(start, dtype=np.int64), count) + within
