@@ -84,19 +84,25 @@ def edges_along_features(points: np.ndarray, edges: np.ndarray, is_feature: np.n
     in the detection result.
     """
     e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    if len(e) == 0:
-        return np.zeros(0, dtype=bool)
-    both = is_feature[e[:, 0]] & is_feature[e[:, 1]]
+    out = np.zeros(len(e), dtype=bool)
+    # Only an edge between two feature points can follow one: the others
+    # need no test (a mesh has far more of them; a live-tuning slider waits
+    # for this, docs/results.md, Live tuning).
+    both = np.flatnonzero(is_feature[e[:, 0]] & is_feature[e[:, 1]])
+    if not both.size:
+        return out
+    e = e[both]
     p = np.asarray(points, dtype=np.float64)
     tangents = feature_tangents(p, is_feature, kind)
     vec = p[e[:, 1]] - p[e[:, 0]]
     length = np.linalg.norm(vec, axis=1)
     unit = vec / np.maximum(length, 1e-300)[:, None]
     cos_min = np.cos(np.radians(max_angle_deg))
-    ok = both & (length > 0)
+    ok = length > 0
     for end in (0, 1):
         t = tangents[e[:, end]]
         trusted = (t * t).sum(axis=1) > 0
         aligned = np.abs((unit * t).sum(axis=1)) >= cos_min
         ok &= ~trusted | aligned
-    return ok
+    out[both] = ok
+    return out

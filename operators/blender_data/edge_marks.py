@@ -122,14 +122,7 @@ def feature_edges(mesh, points: np.ndarray, is_feature: np.ndarray, kind: np.nda
     # Here, not at the top: core's module needs scipy, and the add-on loads
     # (and explains) without it; the record's helpers do not need it.
     from ...core.detect.feature_edges import edges_along_features
-    ev = _edge_vertices(mesh)
-    # Only an edge between two feature points can follow one: testing those
-    # alone gives the same answer, a third faster on a 100k-vertex grid
-    # (bench/live_tuning.py), where a slider waits for it.
-    both = np.flatnonzero(is_feature[ev[:, 0]] & is_feature[ev[:, 1]])
-    follows = np.zeros(len(ev), dtype=bool)
-    follows[both] = edges_along_features(points, ev[both], is_feature, kind)
-    return follows
+    return edges_along_features(points, _edge_vertices(mesh), is_feature, kind)
 
 
 def mark_feature_edges(mesh, points: np.ndarray, is_feature: np.ndarray, kind: np.ndarray,
