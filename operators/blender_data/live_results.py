@@ -30,7 +30,16 @@ import numpy as np
 
 from ...core.detect.tuning import PREFIX, Tuning
 from . import edge_marks
-from .object_data import ATTR_ANGLE, ATTR_FEATURE, ATTR_KIND, GROUP, SUMMARY, point_count, world_positions
+from .object_data import (
+    ATTR_ANGLE,
+    ATTR_FEATURE,
+    ATTR_KIND,
+    GROUP,
+    SUMMARY,
+    point_count,
+    replace_point_attribute,
+    world_positions,
+)
 
 #: The object's live controls, registered by operators/live_tuning.py:
 #: ``Object.sharp_features.sensitivity`` and ``.min_sharpness``.
@@ -87,9 +96,7 @@ def store(data, tuning: Tuning) -> dict:
     arrays = tuning.attributes()
     for name, values in arrays.items():
         values = np.ascontiguousarray(values)
-        data.attributes.new(name, BLENDER_TYPES[values.dtype], "POINT")
-        # Fetched by name after new(): adding an attribute can move the others.
-        data.attributes[name].data.foreach_set("value", values)
+        replace_point_attribute(data.attributes, name, BLENDER_TYPES[values.dtype], values)
     others = tuning.arrays()
     for name, values in others.items():
         data[name] = np.ascontiguousarray(values)

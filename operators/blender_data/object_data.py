@@ -110,7 +110,10 @@ def non_finite_refusal(obj, points: np.ndarray):
     return None
 
 
-def _replace_attribute(attributes, name: str, data_type: str, values, field: str) -> None:
+def replace_point_attribute(attributes, name: str, data_type: str, values,
+                            field: str = "value") -> None:
+    """A new POINT attribute ``name`` of ``data_type`` holding ``values``, in
+    place of any old one of that name."""
     old = attributes.get(name)
     if old is not None:
         attributes.remove(old)
@@ -177,9 +180,9 @@ def write_results(context, obj, result, spacing: float, select: bool, mark_edges
     angle = np.ascontiguousarray(result.angle, dtype=np.float32)
     with ObjectMode(context, obj):
         data = obj.data
-        _replace_attribute(data.attributes, ATTR_FEATURE, "BOOLEAN", is_feature, "value")
-        _replace_attribute(data.attributes, ATTR_KIND, "INT8", kind, "value")
-        _replace_attribute(data.attributes, ATTR_ANGLE, "FLOAT", angle, "value")
+        replace_point_attribute(data.attributes, ATTR_FEATURE, "BOOLEAN", is_feature, "value")
+        replace_point_attribute(data.attributes, ATTR_KIND, "INT8", kind, "value")
+        replace_point_attribute(data.attributes, ATTR_ANGLE, "FLOAT", angle, "value")
         tuning = result.tuning
         # Any older run's stored answer and record of marks go first.
         live_results.forget(data)
