@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..progress import Progress
-from ..threads import for_each_block
+from ..threads import for_each_block, worker_count
 from . import kernels
 from .analysis import (
     KIND_CORNER,
@@ -38,6 +38,10 @@ from .parameters import Parameters
 #: components of each size to cluster in one go, small enough that a block's
 #: steps between progress ticks stay well under the 0.2 s cancel promise.
 BLOCK_BYTES = 6 * 2 ** 20
+#: The fewest points a block is cut down to so that every thread gets work
+#: (block_size): below a few dozen points, numpy's per-call overhead in the
+#: cluster analysis outweighs the second core.
+MIN_SHARED_BLOCK = 48
 
 
 @dataclass
@@ -50,9 +54,17 @@ class Classification:
     flat: np.ndarray
 
 
-def block_size(k: int) -> int:
+def block_size(k: int, m: int | None = None, workers: int | None = None) -> int:
+    """Points per block of a test at k: as many as BLOCK_BYTES of lines
+    hold, and, given m points and ``workers`` threads, few enough that each
+    thread gets about two blocks. The refinement tests a few hundred points
+    at a time; in one block they would run on one core."""
     n = max(k * (k - 1) // 2, 1)
-    return max(16, BLOCK_BYTES // (24 * n))
+    step = max(16, BLOCK_BYTES // (24 * n))
+    threads = worker_count(workers)
+    if m is not None and threads > 1:
+        step = min(step, max(MIN_SHARED_BLOCK, -(-m // (2 * threads))))
+    return step
 
 
 def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
@@ -76,7 +88,7 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     angle = np.full(m, 180.0, dtype=np.float32)
     flat = np.zeros(m, dtype=bool)
     out = Classification(feat, kind, angle, flat)
-    step = block_size(k)
+    step = block_size(k, m, workers)
     blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
 
     def run(block):
