@@ -182,6 +182,32 @@ def test_exact_clouds_are_told_from_noisy_ones():
     assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.5
 
 
+def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():
+    """The detector hands its kNN to the projection instead of a second
+    kd-tree query (issue 18): the moved points must be the same to the bit,
+    and they must lie closer to the surface than the noisy ones."""
+    from scipy.spatial import cKDTree
+
+    from core.detect.noise import project_to_local_planes
+    box, _ = shapes.random_box(6000, seed=3)
+    rng = np.random.default_rng(1)
+    noisy = box + rng.normal(scale=0.004, size=box.shape)
+    tree = cKDTree(noisy)
+    queried = project_to_local_planes(noisy, tree, 16)
+    known = project_to_local_planes(noisy, tree, 16, neighbours=nearest_neighbours(noisy, 20, tree))
+    assert np.array_equal(queried, known)
+    # Too few known columns for k: the tree is asked, with the same result.
+    assert np.array_equal(queried, project_to_local_planes(
+        noisy, tree, 16, neighbours=nearest_neighbours(noisy, 8, tree)))
+    # On the bottom and top faces (z = 0 and 1.2), away from the edges.
+    inner = ((box[:, 0] > 0.4) & (box[:, 0] < 3.6) & (box[:, 1] > 0.4) & (box[:, 1] < 2.6)
+             & ((box[:, 2] == 0.0) | (box[:, 2] == 1.2)))
+    def height(p):
+        return np.minimum(np.abs(p[inner, 2]), np.abs(p[inner, 2] - 1.2)).mean()
+    before, after = height(noisy), height(known)
+    assert after < 0.5 * before, (before, after)
+
+
 def test_gap_fill_closes_holes_in_a_line_without_extending_or_thickening_it():
     """core/detect/gap_fill.py: on a plane sampled at random, the samples near the
     line y = 0 are the detections, with holes cut into them; the filling

@@ -163,7 +163,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # Noise above the target hides the faces from the triangles' normals:
         # projecting onto the local planes removes it across the surface.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers)
+                                        workers=workers, neighbours=neighbours)
         tree = prog.call(cKDTree, frame)
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
         nu = measured(frame, neighbours)

@@ -191,7 +191,8 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
 
 
 def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
-                            tick=None, workers: int | None = None) -> np.ndarray:
+                            tick=None, workers: int | None = None,
+                            neighbours: np.ndarray | None = None) -> np.ndarray:
     """(N, 3) each point moved onto the least-squares plane of its k nearest
     neighbours (itself included): one step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
@@ -199,11 +200,15 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     Used only where the noise floor is above the target, where the
     triangles' normals say more of the noise than of the surface (see
     Parameters.noise_target_deg).
-    Blocks of points, so memory stays bounded.
+    Blocks of points, so memory stays bounded. neighbours: the points'
+    nearest other points (N, >= k - 1), nearest first, when already known
+    (the detector's kNN of the same points): their first k - 1 and the point
+    itself are the k nearest, which the tree is then not asked again for.
     """
     out = np.empty_like(points)
     n = len(points)
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
+    known = neighbours is not None and neighbours.shape[1] >= k - 1
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
 
     def project(start):
@@ -212,7 +217,12 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         if tick is not None:
             tick()
         stop = min(start + step, n)
-        _, idx = tree.query(points[start:stop], k=k, workers=1)
+        if known:
+            idx = np.concatenate([np.arange(start, stop)[:, None], neighbours[start:stop, :k - 1]],
+                                 axis=1)
+        else:
+            _, idx = tree.query(points[start:stop], k=k, workers=1)
+            idx = idx.reshape(stop - start, k)
         nb = points[idx]                                                 # (b, k, 3)
         centre = nb.mean(axis=1)
         d = nb - centre[:, None, :]
