@@ -153,3 +153,36 @@ def test_live_tuning_flips_are_the_same_on_either_path(monkeypatch):
     assert np.array_equal(fast.points, slow.points)
     assert np.array_equal(fast.offsets, slow.offsets)
     np.testing.assert_allclose(fast.flips, slow.flips, rtol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["box", "hole", "small_k", "two_clusters"])
+def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
+    """numba_analysis.analyse_points against classify._analyse's numpy passes,
+    point by point on real neighbourhoods: the same features, kinds and
+    dihedral angles, with the one-face split and without it."""
+    from core.detect.classify import classify_points
+    from core.detect.neighbourhoods import local_spacing
+    from core.progress import Progress
+    if case == "hole":
+        points = _noisy_hole(noise=0.4)
+    else:
+        points = normalised_frame(shapes.jitter(shapes.random_box(6000, seed=2)[0], 0.2, seed=2))
+    k = 10 if case == "small_k" else 20
+    params = Parameters(max_clusters=2) if case == "two_clusters" else Parameters()
+    nbr = nearest_neighbours(points, 20)
+    spacing = local_spacing(points, nbr)
+    which = np.arange(len(points))
+    runs = []
+    for backend in ("numba", "numpy"):
+        if backend == "numpy":
+            _numpy(monkeypatch)
+        runs.append([classify_points(points, nbr, spacing, which, k, sigma, p, Progress(None, None))
+                     for sigma in (0.1, 0.25)
+                     for p in (params, Parameters(one_face_residual=0.0))])
+    for fast, slow in zip(*runs, strict=True):
+        assert fast.is_feature.sum() > 50
+        assert np.array_equal(fast.is_feature, slow.is_feature)
+        assert np.array_equal(fast.kind, slow.kind)
+        np.testing.assert_allclose(fast.angle, slow.angle, rtol=0, atol=1e-4)
+    # The one-face split is exercised: it adds features of its own.
+    assert runs[0][0].is_feature.sum() > runs[0][1].is_feature.sum()

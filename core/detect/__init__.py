@@ -13,8 +13,8 @@
 - ``folds``: the rims of sheets thinner than a neighbourhood;
 - ``gap_fill``: feature points between detections on inexact clouds;
 - ``feature_edges``: the mesh edges that follow the features;
-- ``kernels`` and ``numba_kernels``: the compiled hot loops, with numpy as
-  the fallback.
+- ``kernels``, ``numba_kernels`` and ``numba_analysis``: the compiled hot
+  loops, with numpy as the fallback.
 
 Nothing is imported here, so that ``core`` stays importable without scipy;
 import the modules themselves.

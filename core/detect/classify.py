@@ -30,7 +30,7 @@ from .analysis import (
 )
 from .clustering import cluster_lines
 from .flatness import flat_points, is_flat
-from .gauss_map import triangle_lines
+from .gauss_map import pair_indices, triangle_lines
 from .parameters import Parameters
 
 #: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point):
@@ -150,6 +150,11 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
     only values that σ is compared with once the clusters are fixed
     (``edge_min_angle_factor``·σ and ``corner_min_angle_factor``·σ)."""
     feat, kind, angle = result.is_feature, result.kind, result.angle
+    compiled = kernels.load(progress.tick)
+    if compiled is not None and len(centres):
+        _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, labels, out, k,
+                          sigma, params, result, separations)
+        return
     # One cluster more than the maximum is kept, since the face test below
     # may still drop one.
     count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
@@ -192,6 +197,29 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
         distinct = distinct_faces(normals[g], faces[g],
                                   params.corner_min_angle_factor * _rows(sigma, h[g]))
         kind[out[h[g]]] = np.where(distinct >= 3, KIND_CORNER, KIND_EDGE)
+
+
+def _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, labels, out, k,
+                      sigma, params: Parameters, result: Classification,
+                      separations: np.ndarray | None) -> None:
+    """_analyse by the compiled kernel (core/detect/numba_analysis.py): the
+    same features, kinds and angles, one point at a time."""
+    I, J = pair_indices(k)
+    B = len(centres)
+    with_separations = separations is not None
+    compiled.analyse_points(
+        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(spacing, dtype=np.float64),
+        np.ascontiguousarray(nbr[:, :k], dtype=np.int64), np.ascontiguousarray(centres, dtype=np.int64),
+        np.ascontiguousarray(lines, dtype=np.float64), np.ascontiguousarray(valid),
+        np.ascontiguousarray(labels, dtype=np.int64),
+        np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))),
+        I.astype(np.int64), J.astype(np.int64), float(params.min_cluster_share),
+        int(params.max_clusters), float(params.min_cluster_relative),
+        float(params.one_face_residual), float(params.noise_factor), float(params.max_face_mix),
+        float(params.max_edge_distance), float(params.edge_min_angle_factor),
+        float(params.corner_min_angle_factor), float(params.max_dihedral_deg),
+        np.ascontiguousarray(out, dtype=np.int64), result.is_feature, result.kind, result.angle,
+        separations if with_separations else np.empty((1, 1)), with_separations)
 
 
 def _rows(sigma, which):

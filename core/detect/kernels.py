@@ -1,11 +1,12 @@
-"""Compiled kernels for the two hot loops: the flatness test (§3) and the
-Gauss map clustering (§3, eq. 3–4), per point, with numba.
+"""Compiled kernels for the hot loops: the flatness test (§3), the Gauss
+map clustering (§3, eq. 3–4) and the cluster analysis (§3, Analysis), per
+point, with numba.
 
 numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
 not (a numpy numba does not support, an unbundled install), it returns None
-and the numpy paths in core/detect/flatness.py and core/detect/clustering.py
-run. Both give the same results; tests compare them on random and real
+and the numpy paths in core/detect/flatness.py, core/detect/clustering.py
+and core/detect/classify.py run. Both give the same results; tests compare them on random and real
 neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 
@@ -15,7 +16,7 @@ module. ``SHARP_FEATURES_KERNEL_CACHE`` names another folder: Blender's
 extension sets it to its user folder (operators/kernel_cache.py), since its
 own folder is replaced at every upgrade and may be read-only.
 
-Why compiled: both stages are a few hundred small operations per point on a
+Why compiled: each stage is a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
 whole-array passes per block (one per merge round of the clustering), and on
 noisy clouds it spends more time in that bookkeeping than in arithmetic
@@ -98,6 +99,12 @@ def _try_each(k) -> None:
                      np.empty((1, 3), dtype=np.int64),
                      np.empty((1, 3), dtype=np.int64), np.empty((1, 3)),
                      np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64))
+    labels = np.zeros((1, 3), dtype=np.int64)
+    pairs = np.array([0, 0, 1], dtype=np.int64), np.array([1, 2, 2], dtype=np.int64)
+    k.analyse_points(points, np.ones(4), nbr, centres, lines, np.ones((1, 3), dtype=bool), labels,
+                     np.full(1, 0.1), *pairs, 0.05, 4, 0.3, 0.05, 2.5, 0.2, 0.6, 2.0, 3.0, 150.0,
+                     centres, np.zeros(1, dtype=bool), np.zeros(1, dtype=np.int8),
+                     np.full(1, 180.0, dtype=np.float32), np.empty((1, 1)), False)
 
 
 def load(tick=None):

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from .gauss_map import COSINE_SLACK
+from .numba_analysis import analyse_points  # noqa: F401  (kernels.load hands it out with the rest)
 
 njit = numba.njit(nogil=True, cache=True, error_model="numpy")
 
