@@ -36,6 +36,14 @@ def _line_angle(u, v):
 
 
 @njit
+def _eigenvectors(t):
+    """The eigenvectors (columns, ascending eigenvalues) of the symmetric
+    3×3 t: one call site of LAPACK, which numba compiles once."""
+    _, vec = np.linalg.eigh(t)
+    return vec
+
+
+@njit
 def _principal_axis(lines, labels, valid, label, out):
     """out = the principal axis of the lines labelled ``label``
     (flatness.principal_axes with 0/1 weights)."""
@@ -50,7 +58,7 @@ def _principal_axis(lines, labels, valid, label, out):
             t[0, 2] += x * z
             t[1, 2] += y * z
     t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
-    _, vec = np.linalg.eigh(t)
+    vec = _eigenvectors(t)
     out[0], out[1], out[2] = vec[0, 2], vec[1, 2], vec[2, 2]
 
 
@@ -85,7 +93,7 @@ def _face_planes(offsets, votes, faces, member, normal, offset, usable):
                 cov[0, 2] += u * w
                 cov[1, 2] += v * w
         cov[1, 0], cov[2, 0], cov[2, 1] = cov[0, 1], cov[0, 2], cov[1, 2]
-        _, vec = np.linalg.eigh(cov)
+        vec = _eigenvectors(cov)
         normal[c, 0], normal[c, 1], normal[c, 2] = vec[0, 0], vec[1, 0], vec[2, 0]
         offset[c] = normal[c, 0] * cx + normal[c, 1] * cy + normal[c, 2] * cz
         usable[c] = faces[c] and count >= 3
@@ -244,7 +252,7 @@ def analyse_points(points, spacing, nbr, centres, lines, valid, labels, sigma, I
     n = labels.shape[1]
     m = min(max_clusters + 1, n)
     sizes = np.zeros(n, dtype=np.int64)
-    order = np.empty(n, dtype=np.int64)
+    taken = np.zeros(n, dtype=np.bool_)
     top = np.empty(m, dtype=np.int64)
     top_ok = np.zeros(m, dtype=np.bool_)
     offsets = np.empty((k, 3))
@@ -289,11 +297,18 @@ def analyse_points(points, spacing, nbr, centres, lines, valid, labels, sigma, I
         for t in range(n):
             if sizes[t] >= need:
                 count += 1
-        # The largest first, ties by label: np.argsort(-sizes, kind="stable").
-        order[:] = np.argsort(-sizes, kind="mergesort")
+        # The m largest, ties by the smaller label, as np.argsort(-sizes,
+        # kind="stable")[:m] gives them.
         for c in range(m):
-            top[c] = order[c]
-            top_ok[c] = sizes[top[c]] >= need
+            pick = -1
+            for t in range(n):
+                if not taken[t] and (pick < 0 or sizes[t] > sizes[pick]):
+                    pick = t
+            taken[pick] = True
+            top[c] = pick
+            top_ok[c] = sizes[pick] >= need
+        for c in range(m):
+            taken[top[c]] = False
         if not (count >= 1 and count <= max_clusters + 1):
             continue
         if count == 1 and one_face_residual <= 0:
