@@ -161,12 +161,15 @@ def _find(parent, a):
 
 
 @njit
-def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root, merged):
+def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root, merged):
     """Average linkage cut at σ (eq. 4) of the lines ``members[:size]``,
     by the nearest-neighbour chain; root[i] gets the smallest member of
     member i's cluster. Reciprocal nearest neighbours further apart than
     σ leave: nothing joins them within σ any more (Lance–Williams for
     average linkage never goes below the smaller of two distances).
+    alive (size,): work space, the clusters still active, in index order,
+    so that each scan visits only them and breaks ties as a scan of all
+    would (the first of equal distances).
     merged (size, 3): row j gets the j-th merge (the two clusters' smallest
     members, as indices into ``members``, and its height); returns their
     count."""
@@ -181,18 +184,15 @@ def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root
             D[a, b] = d
             D[b, a] = d
         weight[a] = 1.0
-        active[a] = True
+        alive[a] = a
         root[a] = a
     left = size
     top = 0
     count = 0
     while left > 1:
         if top == 0:
-            for s in range(size):
-                if active[s]:
-                    chain[0] = s
-                    top = 1
-                    break
+            chain[0] = alive[0]
+            top = 1
         a = chain[top - 1]
         prev = chain[top - 2] if top >= 2 else -1
         best = np.inf
@@ -200,8 +200,9 @@ def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root
         if prev >= 0:
             best = D[a, prev]
             nearest = prev
-        for c in range(size):
-            if active[c] and c != a and D[a, c] < best:
+        for j in range(left):
+            c = alive[j]
+            if c != a and D[a, c] < best:
                 best = D[a, c]
                 nearest = c
         if nearest < 0:
@@ -212,25 +213,33 @@ def _average_linkage(lines, members, size, sigma, D, weight, active, chain, root
             continue
         top -= 2
         if best > sigma:
-            active[a] = False
-            active[prev] = False
-            left -= 2
+            w = 0
+            for j in range(left):
+                c = alive[j]
+                if c != a and c != prev:
+                    alive[w] = c
+                    w += 1
+            left = w
             continue
         x, y = (a, prev) if a < prev else (prev, a)
         wx, wy = weight[x], weight[y]
-        for c in range(size):
-            if active[c] and c != x and c != y:
+        w = 0
+        for j in range(left):
+            c = alive[j]
+            if c != x and c != y:
                 d = (wx * D[x, c] + wy * D[y, c]) / (wx + wy)
                 D[x, c] = d
                 D[c, x] = d
+            if c != y:
+                alive[w] = c
+                w += 1
+        left = w
         weight[x] = wx + wy
-        active[y] = False
         root[y] = x
         merged[count, 0] = x
         merged[count, 1] = y
         merged[count, 2] = best
         count += 1
-        left -= 1
     for i in range(size):
         r = i
         while root[r] != r:
@@ -299,7 +308,7 @@ def _component_scratch(n):
 @njit
 def _linkage_scratch(n):
     """The work arrays of _average_linkage for n lines."""
-    return (np.empty((n, n)), np.empty(n), np.empty(n, dtype=np.bool_),
+    return (np.empty((n, n)), np.empty(n), np.empty(n, dtype=np.int64),
             np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 3)))
 
 
@@ -314,7 +323,7 @@ def cluster_labels(lines, valid, sigma, out):
     whose every pair is within σ is one cluster, the rest are clustered."""
     B, n = valid.shape
     parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
-    D, weight, active, chain, root, merged = _linkage_scratch(n)
+    D, weight, alive, chain, root, merged = _linkage_scratch(n)
     for b in range(B):
         # Pairs within σ: cos >= cos σ, with the same slack as the numpy path.
         limit = math.cos(min(sigma[b], math.pi / 2)) - COSINE_SLACK
@@ -332,7 +341,7 @@ def cluster_labels(lines, valid, sigma, out):
                     out[b, members[q]] = first
                 continue
             _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma[b], D, weight,
-                             active, chain, root, merged)
+                             alive, chain, root, merged)
             for q in range(s):
                 out[b, members[start[r] + q]] = members[start[r] + root[q]]
 
@@ -349,7 +358,7 @@ def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, coun
     merges up to σ: one dendrogram gives every cut."""
     B, n = valid.shape
     parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
-    D, weight, active, chain, root, merged = _linkage_scratch(n)
+    D, weight, alive, chain, root, merged = _linkage_scratch(n)
     ax = np.empty(n, dtype=np.int64)
     ay = np.empty(n, dtype=np.int64)
     ah = np.empty(n)
@@ -363,7 +372,7 @@ def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, coun
             if s < 2:
                 continue
             got = _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma, D,
-                                   weight, active, chain, root, merged)
+                                   weight, alive, chain, root, merged)
             for j in range(got):
                 ax[m] = members[start[r] + int(merged[j, 0])]
                 ay[m] = members[start[r] + int(merged[j, 1])]
