@@ -39,8 +39,9 @@ from .parameters import Parameters
 #: steps between progress ticks stay well under the 0.2 s cancel promise.
 BLOCK_BYTES = 6 * 2 ** 20
 #: The fewest points a block is cut down to so that every thread gets work
-#: (block_size): below a few dozen points, numpy's per-call overhead in the
-#: cluster analysis outweighs the second core.
+#: (block_size): below a few dozen points, a block's numpy passes (its lines,
+#: and the whole analysis where numba is missing) cost more per point than a
+#: second core gives back.
 MIN_SHARED_BLOCK = 48
 
 

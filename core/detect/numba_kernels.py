@@ -1,10 +1,12 @@
 """The numba kernels behind core/detect/kernels.py (see there). Importing
-this module imports numba; nothing else in core/ does.
+this module imports numba, and core/detect/numba_analysis.py (the cluster
+analysis, whose kernel it hands out with its own); nothing else in core/
+does.
 
 Every kernel is the numpy stage it replaces, operation for operation, so
 that its results are the same: the lines of gauss_map.triangle_lines, the
 flatness measure of flatness.flatness_measure, the clusters of
-clustering.cluster_lines.
+clustering.cluster_lines, the features of classify._analyse.
 """
 
 import math
