@@ -36,9 +36,22 @@ def _line_angle(u, v):
 
 
 @njit
+def _add_outer(t, x, y, z):
+    """t += (x, y, z)(x, y, z)ᵀ, on the upper triangle of the 3×3 t only."""
+    t[0, 0] += x * x
+    t[1, 1] += y * y
+    t[2, 2] += z * z
+    t[0, 1] += x * y
+    t[0, 2] += x * z
+    t[1, 2] += y * z
+
+
+@njit
 def _eigenvectors(t):
     """The eigenvectors (columns, ascending eigenvalues) of the symmetric
-    3×3 t: one call site of LAPACK, which numba compiles once."""
+    3×3 t whose upper triangle _add_outer filled: one call site of LAPACK,
+    which numba compiles once."""
+    t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
     _, vec = np.linalg.eigh(t)
     return vec
 
@@ -50,14 +63,7 @@ def _principal_axis(lines, labels, valid, label, out):
     t = np.zeros((3, 3))
     for s in range(lines.shape[0]):
         if valid[s] and labels[s] == label:
-            x, y, z = lines[s, 0], lines[s, 1], lines[s, 2]
-            t[0, 0] += x * x
-            t[1, 1] += y * y
-            t[2, 2] += z * z
-            t[0, 1] += x * y
-            t[0, 2] += x * z
-            t[1, 2] += y * z
-    t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
+            _add_outer(t, lines[s, 0], lines[s, 1], lines[s, 2])
     vec = _eigenvectors(t)
     out[0], out[1], out[2] = vec[0, 2], vec[1, 2], vec[2, 2]
 
@@ -83,16 +89,7 @@ def _face_planes(offsets, votes, faces, member, normal, offset, usable):
         cov = np.zeros((3, 3))
         for a in range(k):
             if member[a, c]:
-                u = offsets[a, 0] - cx
-                v = offsets[a, 1] - cy
-                w = offsets[a, 2] - cz
-                cov[0, 0] += u * u
-                cov[1, 1] += v * v
-                cov[2, 2] += w * w
-                cov[0, 1] += u * v
-                cov[0, 2] += u * w
-                cov[1, 2] += v * w
-        cov[1, 0], cov[2, 0], cov[2, 1] = cov[0, 1], cov[0, 2], cov[1, 2]
+                _add_outer(cov, offsets[a, 0] - cx, offsets[a, 1] - cy, offsets[a, 2] - cz)
         vec = _eigenvectors(cov)
         normal[c, 0], normal[c, 1], normal[c, 2] = vec[0, 0], vec[1, 0], vec[2, 0]
         offset[c] = normal[c, 0] * cx + normal[c, 1] * cy + normal[c, 2] * cz
