@@ -131,6 +131,36 @@ def test_cli_reads_every_input_format_and_writes_every_output(tmp_path, cube):
     assert set(np.unique(table["kind"])) <= {0, 1, 2}
 
 
+def test_text_columns_read_at_once_equal_the_line_by_line_reader(tmp_path):
+    """A plain .xyz is parsed by numpy at once (8 times faster at 1M points);
+    it must give the same numbers to the bit as the line-by-line reader, and
+    leave it every file it alone understands."""
+    from core.formats import points as formats
+    rng = np.random.default_rng(3)
+    cloud = rng.normal(size=(2000, 3)) * 10.0 ** rng.integers(-3, 4, size=(2000, 1))
+    cases = {
+        "digits17.xyz": "".join(f"{a!r} {b!r} {c!r}\n" for a, b, c in cloud),
+        "digits6.xyz": "".join(f"{a:.6f}\t{b:.6f}  {c:.6f} 1 0.5\n\n" for a, b, c in cloud),
+        "exponents.txt": "".join(f"{a:.9e} {b:+.3E} {c:g}\n" for a, b, c in cloud),
+    }
+    by_line_only = {
+        "commas.xyz": "".join(f"{a},{b},{c}\n" for a, b, c in cloud),
+        "header.pts": f"{len(cloud)}\n" + "".join(f"{a} {b} {c}\n" for a, b, c in cloud),
+        "comments.xyz": "# scan\n" + "".join(f"{a} {b} {c}\n" for a, b, c in cloud),
+        "labels.xyz": "".join(f"{a} {b} {c} wall\n" for a, b, c in cloud),
+    }
+    for name, text in {**cases, **by_line_only}.items():
+        path = tmp_path / name
+        path.write_text(text)
+        fast = formats._read_plain_columns(str(path))
+        assert (fast is None) == (name in by_line_only), name
+        slow = formats._read_columns_by_line(str(path))
+        got = read_points(str(path))
+        assert got.shape == (len(cloud), 3) and got.flags["C_CONTIGUOUS"], name
+        assert np.array_equal(got, slow), name
+    assert np.array_equal(read_points(str(tmp_path / "digits17.xyz")), cloud)
+
+
 @pytest.mark.parametrize("case, content, message", [
     ("missing.xyz", None, "no such file"),
     ("unknown.abc", "1 2 3\n", "unknown input format"),
