@@ -118,7 +118,7 @@ def _read_columns(path: str) -> np.ndarray:
 def _read_plain_columns(path: str) -> np.ndarray | None:
     """The first three columns of a file of nothing but whitespace-separated
     numbers in rows of one width (most ``.xyz`` files), parsed at once by
-    numpy's C reader: 0.68 s for a million points, against 5.4 s line by
+    numpy's C reader: 0.71 s for a million points, against 5.4 s line by
     line, which both sides of bench/speed.py's rows used to pay. The same
     numbers to the bit (both round each decimal correctly). None for any
     other file, which the line-by-line reader then takes: separators or
