@@ -132,7 +132,7 @@ def test_cli_reads_every_input_format_and_writes_every_output(tmp_path, cube):
 
 
 def test_text_columns_read_at_once_equal_the_line_by_line_reader(tmp_path):
-    """A plain .xyz is parsed by numpy at once (8 times faster at 1M points);
+    """A plain .xyz is parsed by numpy at once (7.5 times faster at 1M points);
     it must give the same numbers to the bit as the line-by-line reader, and
     leave it every file it alone understands."""
     from core.formats import points as formats

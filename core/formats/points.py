@@ -129,13 +129,12 @@ def _read_plain_columns(path: str) -> np.ndarray | None:
         data = f.read()
     if any(mark in data for mark in _LINE_BY_LINE):
         return None
+    del data  # numpy reads the file again, faster than it parses these bytes
     try:
-        data.decode("utf-8")
-        del data
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # an empty file warns, and goes line by line
             table = np.loadtxt(path, dtype=np.float64, ndmin=2, encoding="utf-8")
-    except ValueError:  # UnicodeDecodeError is one
+    except ValueError:  # UnicodeDecodeError is one: not UTF-8 goes line by line too
         return None
     if table.shape[0] == 0 or table.shape[1] < 3:
         return None
