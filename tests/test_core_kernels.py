@@ -11,7 +11,7 @@ from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
 from core.detect.flatness import line_deviation
-from core.detect.gauss_map import pair_indices, triangle_lines
+from core.detect.gauss_map import pair_indices, triangle_lines, unit_arccos
 from core.detect.neighbourhoods import nearest_neighbours, normalised_frame
 from core.evaluation import shapes
 from testdata import random_line_sets, scipy_clusters
@@ -73,6 +73,26 @@ def test_fewer_than_three_lines_have_no_direction():
     lines, valid = triangle_lines(points, which, nbr, 3, 0.17)
     assert valid.sum() == 2
     assert got[0] == np.inf == line_deviation(lines, valid)[0]
+
+
+def test_the_clusterings_arccos_is_within_one_ulp_of_libm_and_equal_on_either_path():
+    """The clustering's angles (gauss_map.unit_arccos, a rational
+    approximation that vectorises) against numpy's arccos, over the whole
+    range and where the Gauss-map cosines crowd: near 1 (nearly parallel
+    lines) and at the branch point 1/2."""
+    rng = np.random.default_rng(5)
+    cos = np.concatenate([rng.random(200_000), 1 - rng.random(50_000) ** 3 * 1e-6,
+                          np.cos(rng.random(50_000) * 0.3), 0.5 + (rng.random(1000) - 0.5) * 1e-12,
+                          [0.0, 0.5, 1.0, np.nextafter(0.5, 1), np.nextafter(1, 0), 5e-324]])
+    expected = np.arccos(cos)
+    got = unit_arccos(cos)
+    assert (np.abs(got - expected) <= np.spacing(expected)).all()
+    assert (got == expected).mean() > 0.6
+    assert unit_arccos(np.array([1.0]))[0] == 0.0
+    # The kernel's scalar form, operation for operation: equal to the bit.
+    scalar = kernels.load()._unit_arccos
+    some = cos[::97]
+    assert np.array_equal(np.array([scalar(c) for c in some]), got[::97])
 
 
 @pytest.mark.parametrize("seed", range(3))

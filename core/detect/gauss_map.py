@@ -24,6 +24,16 @@ import numpy as np
 #: component is still exact), never finer, whatever the rounding of arccos.
 COSINE_SLACK = 1e-12
 
+#: Cephes' rational approximation of asin on [0, 1/2] (S. L. Moshier, asin.c):
+#: asin(t) = t + t·z·P(z)/Q(z) with z = t², and Q monic (z⁵ + Q[0] z⁴ + ...).
+ASIN_P = (4.253011369004428248960e-3, -6.019598008014123785661e-1, 5.444622390564711410273e0,
+          -1.626247967210700244449e1, 1.956261983317594739197e1, -8.198089802484824371615e0)
+ASIN_Q = (-1.474091372988853791896e1, 7.049610280856842141659e1, -1.471791292232726029859e2,
+          1.395105614657485689735e2, -4.918853881490881290097e1)
+#: π/4 as a double, and what it leaves of π/4 (Cephes' PIO4 and MOREBITS).
+QUARTER_PI = 7.85398163397448309616e-1
+QUARTER_PI_REST = 6.123233995736765886130e-17
+
 
 @lru_cache(maxsize=64)
 def pair_indices(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -70,13 +80,45 @@ def triangle_lines(points: np.ndarray, centres: np.ndarray, neighbours: np.ndarr
     return lines, valid
 
 
+def unit_arccos(cos: np.ndarray) -> np.ndarray:
+    """arccos (radians) of cosines in [0, 1], any shape, by Cephes' acos:
+    2·asin(√((1 − c)/2)) above 1/2, π/2 − asin(c) below, with asin from
+    ASIN_P / ASIN_Q. Within 1 ulp of libm's acos (3/4 of the values equal;
+    checked on 5·10⁶ cosines, tests/test_core_kernels.py).
+
+    Why not np.arccos: the clustering takes the angle of every pair of a
+    point's k(k−1)/2 lines, 17,955 at k = 20, and the compiled kernel spent
+    six sevenths of its time in libm's acos, a call per value that also keeps
+    the loop from being vectorised. This is a few multiplies, a division and
+    a square root, the same operations in the same order in
+    numba_kernels._unit_arccos, so that both paths get the same angles.
+    """
+    c = np.asarray(cos, dtype=np.float64)
+    big = c > 0.5
+    t = np.where(big, np.sqrt(0.5 * (1.0 - c)), c)
+    z = t * t
+    p = ASIN_P[0] * z + ASIN_P[1]
+    for coef in ASIN_P[2:]:
+        p *= z
+        p += coef
+    q = z + ASIN_Q[0]
+    for coef in ASIN_Q[1:]:
+        q *= z
+        q += coef
+    p *= z
+    p /= q
+    p *= t
+    p += t
+    return np.where(big, 2.0 * p, ((QUARTER_PI - p) + QUARTER_PI_REST) + QUARTER_PI)
+
+
 def line_distances(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """(B, n, n) float64 angles between lines (eq. 3); +inf on the diagonal and
     for every pair with an invalid line, so that such lines never merge."""
     cos = np.matmul(lines, lines.transpose(0, 2, 1))  # batched BLAS, not einsum
     np.abs(cos, out=cos)
     np.clip(cos, 0.0, 1.0, out=cos)
-    dist = np.arccos(cos, out=cos)
+    dist = unit_arccos(cos)
     bad = ~valid
     dist[bad[:, :, None] | bad[:, None, :]] = np.inf
     n = dist.shape[1]

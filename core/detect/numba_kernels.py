@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-from .gauss_map import COSINE_SLACK
+from .gauss_map import ASIN_P, ASIN_Q, COSINE_SLACK, QUARTER_PI, QUARTER_PI_REST
 from .numba_analysis import analyse_points  # noqa: F401  (kernels.load hands it out with the rest)
 
 njit = numba.njit(nogil=True, cache=True, error_model="numpy")
@@ -162,32 +162,55 @@ def _find(parent, a):
     return a
 
 
+@numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _unit_arccos(c):
+    """gauss_map.unit_arccos of one cosine in [0, 1], operation for
+    operation. Both branches are computed and one is selected, so that a loop
+    over a row of cosines compiles to vector instructions."""
+    root = math.sqrt(0.5 * (1.0 - c))
+    big = c > 0.5
+    t = root if big else c
+    z = t * t
+    p = ((((ASIN_P[0] * z + ASIN_P[1]) * z + ASIN_P[2]) * z + ASIN_P[3]) * z + ASIN_P[4]) * z \
+        + ASIN_P[5]
+    q = ((((z + ASIN_Q[0]) * z + ASIN_Q[1]) * z + ASIN_Q[2]) * z + ASIN_Q[3]) * z + ASIN_Q[4]
+    a = t * (z * p / q) + t
+    return 2.0 * a if big else ((QUARTER_PI - a) + QUARTER_PI_REST) + QUARTER_PI
+
+
 @njit
-def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root, merged):
+def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root, merged,
+                     along):
     """Average linkage cut at σ (eq. 4) of the lines ``members[:size]``,
     by the nearest-neighbour chain; root[i] gets the smallest member of
     member i's cluster. Reciprocal nearest neighbours further apart than
     σ leave: nothing joins them within σ any more (Lance–Williams for
     average linkage never goes below the smaller of two distances).
+
     alive (size,): work space, the clusters still active, in index order,
     so that each scan visits only them and breaks ties as a scan of all
-    would (the first of equal distances).
+    would (the first of equal distances). along (3, size): work space, the
+    members' lines by coordinate.
     merged (size, 3): row j gets the j-th merge (the two clusters' smallest
     members, as indices into ``members``, and its height); returns their
     count."""
+    lx, ly, lz = along[0, :size], along[1, :size], along[2, :size]
     for a in range(size):
         ia = members[a]
-        D[a, a] = np.inf
-        for b in range(a + 1, size):
-            ib = members[b]
-            c = abs(lines[ia, 0] * lines[ib, 0] + lines[ia, 1] * lines[ib, 1]
-                    + lines[ia, 2] * lines[ib, 2])
-            d = math.acos(min(max(c, 0.0), 1.0))
-            D[a, b] = d
-            D[b, a] = d
+        lx[a], ly[a], lz[a] = lines[ia, 0], lines[ia, 1], lines[ia, 2]
         weight[a] = 1.0
         alive[a] = a
         root[a] = a
+    for a in range(size):
+        # Whole rows, both halves: the loop is vectorised, and a row and a
+        # column of D are equal to the bit without a strided copy (the sums
+        # are the same products in the same order).
+        x, y, z = lx[a], ly[a], lz[a]
+        row = D[a, :size]
+        for b in range(size):
+            c = abs(x * lx[b] + y * ly[b] + z * lz[b])
+            row[b] = _unit_arccos(min(max(c, 0.0), 1.0))
+        row[a] = np.inf
     left = size
     top = 0
     count = 0
@@ -252,24 +275,30 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
 
 @njit
 def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
-                members, edge_count):
+                members, edge_count, along):
     """The connected components of point b's valid lines under the graph
     joining lines whose |cos| >= limit: members[start[r]:start[r] +
     comp_size[r]] are component r's lines in line order, edge_count[r] its
-    edges (a clique has s(s-1)/2)."""
+    edges (a clique has s(s-1)/2). along (4, n): work space."""
     n = valid.shape[1]
+    lx, ly, lz, cos = along[0], along[1], along[2], along[3]
     for t in range(n):
         parent[t] = t
         edges[t] = 0
         comp_size[t] = 0
+        lx[t], ly[t], lz[t] = lines[b, t, 0], lines[b, t, 1], lines[b, t, 2]
     for s in range(n):
         if not valid[b, s]:
             continue
+        # The row's cosines in a loop of their own, which is vectorised.
+        x, y, z = lx[s], ly[s], lz[s]
+        rx, ry, rz, rc = lx[s + 1:], ly[s + 1:], lz[s + 1:], cos[s + 1:]
+        for j in range(rc.shape[0]):
+            rc[j] = abs(x * rx[j] + y * ry[j] + z * rz[j])
         for t in range(s + 1, n):
             if not valid[b, t]:
                 continue
-            c = abs(lines[b, s, 0] * lines[b, t, 0] + lines[b, s, 1] * lines[b, t, 1]
-                    + lines[b, s, 2] * lines[b, t, 2])
+            c = cos[t]
             if c >= limit:
                 rs, rt = _find(parent, s), _find(parent, t)
                 if rs != rt:
@@ -304,14 +333,15 @@ def _component_scratch(n):
     return (np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
             np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64),
             np.empty(n + 1, dtype=np.int64), np.empty(n, dtype=np.int64),
-            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64))
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((4, n)))
 
 
 @njit
 def _linkage_scratch(n):
     """The work arrays of _average_linkage for n lines."""
     return (np.empty((n, n)), np.empty(n), np.empty(n, dtype=np.int64),
-            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 3)))
+            np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64), np.empty((n, 3)),
+            np.empty((3, n)))
 
 
 @njit
@@ -324,13 +354,13 @@ def cluster_labels(lines, valid, sigma, out):
     joining lines within σ (no cluster at the cut spans two); a component
     whose every pair is within σ is one cluster, the rest are clustered."""
     B, n = valid.shape
-    parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
-    D, weight, alive, chain, root, merged = _linkage_scratch(n)
+    parent, edges, members, comp_size, start, fill, comp_of, edge_count, rows = _component_scratch(n)
+    D, weight, alive, chain, root, merged, along = _linkage_scratch(n)
     for b in range(B):
         # Pairs within σ: cos >= cos σ, with the same slack as the numpy path.
         limit = math.cos(min(sigma[b], math.pi / 2)) - COSINE_SLACK
         _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
-                    members, edge_count)
+                    members, edge_count, rows)
         for t in range(n):
             out[b, t] = -1
         for r in range(n):
@@ -343,7 +373,7 @@ def cluster_labels(lines, valid, sigma, out):
                     out[b, members[q]] = first
                 continue
             _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma[b], D, weight,
-                             alive, chain, root, merged)
+                             alive, chain, root, merged, along)
             for q in range(s):
                 out[b, members[start[r] + q]] = members[start[r] + root[q]]
 
@@ -359,22 +389,22 @@ def cluster_merges(lines, valid, low, centre, sigma, base, mid, mx, my, mh, coun
     is reducible, so its clusters cut at any σ up to sigma are those of the
     merges up to σ: one dendrogram gives every cut."""
     B, n = valid.shape
-    parent, edges, members, comp_size, start, fill, comp_of, edge_count = _component_scratch(n)
-    D, weight, alive, chain, root, merged = _linkage_scratch(n)
+    parent, edges, members, comp_size, start, fill, comp_of, edge_count, rows = _component_scratch(n)
+    D, weight, alive, chain, root, merged, along = _linkage_scratch(n)
     ax = np.empty(n, dtype=np.int64)
     ay = np.empty(n, dtype=np.int64)
     ah = np.empty(n)
     for b in range(B):
         limit = math.cos(min(sigma, math.pi / 2)) - COSINE_SLACK
         _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start, fill,
-                    members, edge_count)
+                    members, edge_count, rows)
         m = 0
         for r in range(n):
             s = comp_size[r]
             if s < 2:
                 continue
             got = _average_linkage(lines[b], members[start[r]:start[r] + s], s, sigma, D,
-                                   weight, alive, chain, root, merged)
+                                   weight, alive, chain, root, merged, along)
             for j in range(got):
                 ax[m] = members[start[r] + int(merged[j, 0])]
                 ay[m] = members[start[r] + int(merged[j, 1])]
