@@ -3,6 +3,7 @@ replace: the same flatness deviations, the same clusters with the same
 labels, and the same detector results."""
 
 import importlib.util
+import math
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from core.detect.flatness import line_deviation
 from core.detect.gauss_map import pair_indices, triangle_lines, unit_arccos
 from core.detect.neighbourhoods import nearest_neighbours, normalised_frame
 from core.evaluation import shapes
-from testdata import random_line_sets, scipy_clusters
+from testdata import noisy_sheets, random_line_sets, scipy_clusters
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
                                 reason="numba is not installed (the numpy path runs alone)")
@@ -77,14 +78,15 @@ def test_fewer_than_three_lines_have_no_direction():
 
 def test_the_clusterings_arccos_is_within_one_ulp_of_libm_and_equal_on_either_path():
     """The clustering's angles (gauss_map.unit_arccos, a rational
-    approximation that vectorises) against numpy's arccos, over the whole
-    range and where the Gauss-map cosines crowd: near 1 (nearly parallel
-    lines) and at the branch point 1/2."""
+    approximation that vectorises) against libm's acos (math.acos: np.arccos
+    is SVML's on AVX-512 CPUs, 2 ulp from libm), over the whole range and
+    where the Gauss-map cosines crowd: near 1 (nearly parallel lines) and at
+    the branch point 1/2."""
     rng = np.random.default_rng(5)
     cos = np.concatenate([rng.random(200_000), 1 - rng.random(50_000) ** 3 * 1e-6,
                           np.cos(rng.random(50_000) * 0.3), 0.5 + (rng.random(1000) - 0.5) * 1e-12,
                           [0.0, 0.5, 1.0, np.nextafter(0.5, 1), np.nextafter(1, 0), 5e-324]])
-    expected = np.arccos(cos)
+    expected = np.frompyfunc(math.acos, 1, 1)(cos).astype(np.float64)
     got = unit_arccos(cos)
     assert (np.abs(got - expected) <= np.spacing(expected)).all()
     assert (got == expected).mean() > 0.6
@@ -142,6 +144,72 @@ def test_detector_results_are_the_same_on_either_path(shape, monkeypatch):
         assert (fast.kind == slow.kind).all()
         np.testing.assert_allclose(fast.angle, slow.angle, atol=1e-3)
         assert (fast.k == slow.k).all()
+
+
+def test_jacobi_eigenvectors_equal_lapack_on_line_tensors_and_scatters():
+    """core/detect/numba_eigen.py, which the flatness test, the projection
+    and the fold test use for LAPACK's 3×3 eigh: the same eigenvalues and,
+    where the eigenvalue is apart from the others, the same axis."""
+    from core.detect.numba_eigen import largest, smallest, symmetric_eigen
+    rng = np.random.default_rng(2)
+    mats = []
+    for spread in (0.02, 0.2, 0.6, 3.0):       # lines about a normal: flat to scattered
+        n = rng.normal(size=3)
+        lines = n / np.linalg.norm(n) + spread * rng.normal(size=(300, 190, 3))
+        lines /= np.linalg.norm(lines, axis=2)[..., None]
+        mats.append(np.einsum("bni,bnj->bij", lines, lines))
+    offsets = rng.normal(size=(300, 16, 3)) * [1.0, 0.7, 0.01]   # a noisy plane's scatter
+    offsets -= offsets.mean(axis=1)[:, None]
+    mats.append(np.einsum("bki,bkj->bij", offsets, offsets))
+    mats.append(np.array([np.diag([1.0, 2.0, 3.0]), np.eye(3), np.diag([2.0, 2.0, 0.5])]))
+    mats = np.concatenate(mats)
+    values, vectors = np.linalg.eigh(mats)
+    a, v = np.empty((3, 3)), np.empty((3, 3))
+    scale = np.abs(values).max(axis=1)
+    for b, m in enumerate(mats):
+        a[:] = m
+        symmetric_eigen(a, v)
+        np.testing.assert_allclose(np.sort(np.diag(a)), values[b], rtol=0, atol=1e-13 * scale[b])
+        np.testing.assert_allclose(v.T @ v, np.eye(3), atol=1e-14)
+        for pick, col in ((largest(a), 2), (smallest(a), 0)):
+            others = np.delete(values[b], col)
+            if np.abs(others - values[b, col]).min() > 1e-3 * scale[b]:
+                sine = np.linalg.norm(np.cross(v[:, pick], vectors[b, :, col]))
+                assert sine < 1e-12
+
+
+def test_the_projection_and_the_fold_measures_are_the_same_on_either_path(monkeypatch):
+    """noise.project_to_local_planes and folds.fold_points, compiled and in
+    numpy: the same points within rounding, and the same fold points (a
+    noisy thin plate's rims)."""
+    from scipy.spatial import cKDTree
+
+    from core.detect.folds import _plane_moments, fold_points
+    from core.detect.noise import project_to_local_planes
+    points = _noisy_hole(noise=0.8)
+    tree = cKDTree(points)
+    nbr = nearest_neighbours(points, 20, tree)
+    fast = project_to_local_planes(points, tree, 16, neighbours=nbr)
+    _numpy(monkeypatch)
+    slow = project_to_local_planes(points, tree, 16, neighbours=nbr)
+    monkeypatch.delenv(kernels.ENV)
+    assert np.abs(slow - points).max() > 1e-3                 # they moved
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-13)
+
+    d = Parameters()
+    plate = noisy_sheets(0.9)[0][0]
+    tree = cKDTree(plate)
+    _, nb = tree.query(plate, d.fold_k + 1)
+    offset, ratio = np.empty(len(plate)), np.empty(len(plate))
+    kernels.load().plane_moments(plate, nb.astype(np.int64), 6, offset, ratio)
+    expected = _plane_moments(plate, nb)
+    np.testing.assert_allclose(offset, expected[0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ratio, expected[1], rtol=1e-12, atol=1e-15)
+    found = fold_points(plate, tree, d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    _numpy(monkeypatch)
+    assert found.sum() > 300
+    assert np.array_equal(found, fold_points(plate, tree, d.fold_k, d.fold_min_offset,
+                                             d.fold_min_density_ratio))
 
 
 def test_exact_share_is_the_same_on_either_path(monkeypatch):

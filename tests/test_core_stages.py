@@ -13,7 +13,7 @@ from core.detect.flatness import is_flat, line_deviation
 from core.detect.gauss_map import line_distances, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours
 from core.evaluation import shapes
-from testdata import REPO, random_line_sets, scipy_clusters
+from testdata import REPO, noisy_sheets, random_line_sets, scipy_clusters
 
 
 def _lines_at(points, index, k, min_sine=0.17):
@@ -372,25 +372,6 @@ def test_faces_meeting_nearly_flat_are_no_crease():
         Parameters(max_dihedral_deg=0.0).validated()
 
 
-def _noisy_sheets(noise_spacings: float, seed: int = 1):
-    """A plate two spacings thick (shapes.random_box, 20,000 samples), an
-    open flat sheet and an open cylinder sheet of the same size and density,
-    each moved by noise uniform in a ball of ``noise_spacings`` spacings;
-    and that spacing."""
-    n, a, b = 20000, 6.0, 4.0
-    h = np.sqrt(2 * a * b / n)                 # the plate's two big faces hold most samples
-    plate, _ = shapes.random_box(n, (a, b, 2 * h), seed=seed)
-    rng = np.random.default_rng(seed)
-    u = rng.random((n, 2)) * [a, b]
-    flat = np.c_[u, np.zeros(n)]
-    radius = 3.0
-    cylinder = np.c_[radius * np.sin(u[:, 0] / radius), u[:, 1], radius * np.cos(u[:, 0] / radius)]
-    h_sheet = np.sqrt(a * b / n)
-    noisy = [shapes.jitter(s, 100 * noise_spacings, seed=seed, radius=r)
-             for s, r in ((plate, h), (flat, h_sheet), (cylinder, h_sheet))]
-    return noisy, (a, b, 2 * h), h
-
-
 def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
     """core/detect/folds.py: the rims of a plate thinner than the neighbourhood,
     where the Gauss map sees one line for both sides; not the border of one
@@ -399,7 +380,7 @@ def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
 
     from core.detect.folds import fold_points
     d = Parameters()
-    (plate, flat, cylinder), size, h = _noisy_sheets(0.9)
+    (plate, flat, cylinder), size, h = noisy_sheets(0.9)
 
     def folds(points):
         return fold_points(points, cKDTree(points), d.fold_k, d.fold_min_offset,
@@ -419,7 +400,7 @@ def test_the_detector_reports_thin_plate_rims_as_folds_on_heavy_noise_only():
     no rim (its side wall is two scattered rows); the fold test does, as
     edges with angle 0 (the surface turns back) and the fold test's k. On a
     clean cloud it does not run."""
-    (plate, _, _), size, h = _noisy_sheets(0.9)
+    (plate, _, _), size, h = noisy_sheets(0.9)
     on, off = detect(plate), detect(plate, Parameters(fold_k=0))
     assert off.is_feature.sum() < 0.1 * on.is_feature.sum()
     folds = on.is_feature & ~off.is_feature

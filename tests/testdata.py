@@ -67,3 +67,25 @@ def rounded_slab(n: int, radius: float, width: float = 2.0, height: float = 1.0,
         xy[on] = np.array(centres[side]) + radius * np.c_[np.cos(a), np.sin(a)]
         start += arc
     return np.c_[xy, (rng.random(n) - 0.5) * length]
+
+
+def noisy_sheets(noise_spacings: float, seed: int = 1):
+    """A plate two spacings thick (shapes.random_box, 20,000 samples), an
+    open flat sheet and an open cylinder sheet of the same size and density,
+    each moved by noise uniform in a ball of ``noise_spacings`` spacings;
+    and that spacing."""
+    import numpy as np
+
+    from core.evaluation import shapes
+    n, a, b = 20000, 6.0, 4.0
+    h = np.sqrt(2 * a * b / n)                 # the plate's two big faces hold most samples
+    plate, _ = shapes.random_box(n, (a, b, 2 * h), seed=seed)
+    rng = np.random.default_rng(seed)
+    u = rng.random((n, 2)) * [a, b]
+    flat = np.c_[u, np.zeros(n)]
+    radius = 3.0
+    cylinder = np.c_[radius * np.sin(u[:, 0] / radius), u[:, 1], radius * np.cos(u[:, 0] / radius)]
+    h_sheet = np.sqrt(a * b / n)
+    noisy = [shapes.jitter(s, 100 * noise_spacings, seed=seed, radius=r)
+             for s, r in ((plate, h), (flat, h_sheet), (cylinder, h_sheet))]
+    return noisy, (a, b, 2 * h), h

@@ -56,6 +56,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..threads import for_each_block
+from . import kernels
 
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
@@ -103,6 +104,8 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     offset = np.empty(n)
     ratio = np.empty(n)
     neighbours = np.empty((n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
+    compiled = kernels.load(None if tick is None else (lambda: tick(0.0)))
+    points = np.ascontiguousarray(points, dtype=np.float64)
 
     def measure(start):
         # A block a thread: its query on one core, since the blocks run side by side.
@@ -113,7 +116,11 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
         # The tree returns the point itself first, except among exact copies,
         # which the detector has removed before.
         neighbours[start:stop] = nb
-        offset[start:stop], ratio[start:stop] = _plane_moments(points, nb)
+        if compiled is not None:
+            compiled.plane_moments(points, np.ascontiguousarray(nb, dtype=np.int64), SHEET_RANK,
+                                   offset[start:stop], ratio[start:stop])
+        else:
+            offset[start:stop], ratio[start:stop] = _plane_moments(points, nb)
 
     for_each_block(measure, range(0, n, BLOCK), workers)
     candidates = np.flatnonzero(offset >= min_offset)

@@ -92,6 +92,8 @@ def unit_arccos(cos: np.ndarray) -> np.ndarray:
     the loop from being vectorised. This is a few multiplies, a division and
     a square root, the same operations in the same order in
     numba_kernels._unit_arccos, so that both paths get the same angles.
+    It also gives the same angles on every CPU: np.arccos does not (on an
+    AVX-512 machine numpy takes SVML's arccos, up to 2 ulp from libm).
     """
     c = np.asarray(cos, dtype=np.float64)
     big = c > 0.5

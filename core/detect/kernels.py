@@ -1,13 +1,13 @@
 """Compiled kernels for the hot loops: the flatness test (§3), the Gauss
-map clustering (§3, eq. 3–4) and the cluster analysis (§3, Analysis), per
-point, with numba.
+map clustering (§3, eq. 3–4), the cluster analysis (§3, Analysis) and the
+denoising projection (core/detect/noise.py), per point, with numba.
 
 numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
 not (a numpy numba does not support, an unbundled install), it returns None
-and the numpy paths in core/detect/flatness.py, core/detect/clustering.py
-and core/detect/classify.py run. Both give the same results; tests compare
-them on random and real neighbourhoods.
+and the numpy paths in core/detect/flatness.py, core/detect/clustering.py,
+core/detect/classify.py and core/detect/noise.py run. Both give the same
+results; tests compare them on random and real neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 
 numba compiles the kernels on a machine's first run (measured in
@@ -90,6 +90,8 @@ def _try_each(k) -> None:
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))
+    k.project_to_planes(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)))
+    k.plane_moments(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, np.empty(1), np.empty(1))
     lines = np.zeros((1, 3, 3))
     lines[0, :, 2] = 1.0
     k.cluster_labels(lines, np.ones((1, 3), dtype=bool), np.full(1, 0.1),

@@ -210,6 +210,8 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
     known = neighbours is not None and neighbours.shape[1] >= k - 1
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
+    compiled = kernels.load(tick)
+    points = np.ascontiguousarray(points, dtype=np.float64)
 
     def project(start):
         # A block a thread, its query on one core: the fit's numpy passes
@@ -223,6 +225,10 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         else:
             _, idx = tree.query(points[start:stop], k=k, workers=1)
             idx = idx.reshape(stop - start, k)
+        if compiled is not None:
+            compiled.project_to_planes(points, np.ascontiguousarray(idx, dtype=np.int64),
+                                       out[start:stop])
+            return
         nb = points[idx]                                                 # (b, k, 3)
         centre = nb.mean(axis=1)
         d = nb - centre[:, None, :]

@@ -16,6 +16,7 @@ import numpy as np
 
 from .gauss_map import ASIN_P, ASIN_Q, COSINE_SLACK, QUARTER_PI, QUARTER_PI_REST
 from .numba_analysis import analyse_points  # noqa: F401  (kernels.load hands it out with the rest)
+from .numba_eigen import largest, smallest, symmetric_eigen
 
 njit = numba.njit(nogil=True, cache=True, error_model="numpy")
 
@@ -86,9 +87,11 @@ def _select(a, count, kth):
 
 
 @njit
-def _deviation(lines, valid, n, cos):
+def _deviation(lines, valid, n, cos, tensor, vectors):
     """core/flatness.line_deviation of one line set (the median angle); cos:
-    (n,) work space."""
+    (n,) and tensor, vectors: (3, 3) work space. The principal axis comes
+    from Jacobi rotations (core/detect/numba_eigen.py), not LAPACK: the same
+    axis within rounding, a quarter of the time."""
     xx = yy = zz = xy = xz = yz = 0.0
     count = 0
     for t in range(n):
@@ -103,13 +106,13 @@ def _deviation(lines, valid, n, cos):
             count += 1
     if count < 3:
         return np.inf
-    tensor = np.empty((3, 3))
     tensor[0, 0], tensor[1, 1], tensor[2, 2] = xx, yy, zz
     tensor[0, 1] = tensor[1, 0] = xy
     tensor[0, 2] = tensor[2, 0] = xz
     tensor[1, 2] = tensor[2, 1] = yz
-    _, vectors = np.linalg.eigh(tensor)
-    ax, ay, az = vectors[0, 2], vectors[1, 2], vectors[2, 2]
+    symmetric_eigen(tensor, vectors)
+    top = largest(tensor)
+    ax, ay, az = vectors[0, top], vectors[1, top], vectors[2, top]
     c = 0
     for t in range(n):
         if valid[t]:
@@ -129,9 +132,10 @@ def deviation(points, centres, neighbours, k, min_sine, out):
     lines = np.empty((n, 3))
     valid = np.empty(n, dtype=np.bool_)
     cos = np.empty(n)
+    tensor, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
-        out[b] = _deviation(lines, valid, n, cos)
+        out[b] = _deviation(lines, valid, n, cos, tensor, vectors)
 
 
 @njit
@@ -143,6 +147,7 @@ def deviation_levels(points, centres, neighbours, k_top, ks, min_sine, out):
     valid = np.empty(n, dtype=np.bool_)
     masked = np.empty(n, dtype=np.bool_)
     cos = np.empty(n)
+    tensor, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k_top, min_sine, lines, valid)
         for l in range(len(ks)):
@@ -151,7 +156,7 @@ def deviation_levels(points, centres, neighbours, k_top, ks, min_sine, out):
                 for j in range(i + 1, k_top):
                     masked[t] = valid[t] and j < ks[l]
                     t += 1
-            out[b, l] = _deviation(lines, masked, n, cos)
+            out[b, l] = _deviation(lines, masked, n, cos, tensor, vectors)
 
 
 @njit
@@ -470,3 +475,103 @@ def repeated_share(points, centres, neighbours, k, min_sine, cos_limit, out):
                     repeated += 1
                     break
         out[b] = repeated / count if count else 0.0
+
+
+@njit
+def project_to_planes(points, neighbourhoods, out):
+    """out[b] = points[neighbourhoods[b, 0]] moved onto the least-squares
+    plane of the points ``neighbourhoods[b]`` (noise.project_to_local_planes,
+    whose numpy path it replaces; the normal from Jacobi rotations, so the
+    same within rounding): the plane through their centroid, normal to their
+    scatter's least principal direction."""
+    k = neighbourhoods.shape[1]
+    scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
+    for b in range(neighbourhoods.shape[0]):
+        cx = cy = cz = 0.0
+        for j in range(k):
+            q = neighbourhoods[b, j]
+            cx += points[q, 0]
+            cy += points[q, 1]
+            cz += points[q, 2]
+        cx /= k
+        cy /= k
+        cz /= k
+        xx = yy = zz = xy = xz = yz = 0.0
+        for j in range(k):
+            q = neighbourhoods[b, j]
+            dx, dy, dz = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
+            xx += dx * dx
+            yy += dy * dy
+            zz += dz * dz
+            xy += dx * dy
+            xz += dx * dz
+            yz += dy * dz
+        scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx, yy, zz
+        scatter[0, 1] = scatter[1, 0] = xy
+        scatter[0, 2] = scatter[2, 0] = xz
+        scatter[1, 2] = scatter[2, 1] = yz
+        symmetric_eigen(scatter, vectors)
+        low = smallest(scatter)
+        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        p = neighbourhoods[b, 0]
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        h = (px - cx) * nx + (py - cy) * ny + (pz - cz) * nz
+        out[b, 0] = px - h * nx
+        out[b, 1] = py - h * ny
+        out[b, 2] = pz - h * nz
+
+
+@njit
+def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
+    """folds._plane_moments, whose numpy path it replaces (the plane from
+    Jacobi rotations, so the same within rounding): for each row b of
+    ``neighbourhoods`` (the point first, then its neighbours, nearest first),
+    offset[b] the point's in-plane offset from their centroid over their
+    in-plane RMS radius, and ratio[b] the plane's density over the own
+    sheet's, from the distance to the ``sheet_rank``-th neighbour."""
+    m = neighbourhoods.shape[1]
+    scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
+    for b in range(neighbourhoods.shape[0]):
+        cx = cy = cz = 0.0
+        for j in range(m):
+            q = neighbourhoods[b, j]
+            cx += points[q, 0]
+            cy += points[q, 1]
+            cz += points[q, 2]
+        cx /= m
+        cy /= m
+        cz /= m
+        xx = yy = zz = xy = xz = yz = 0.0
+        for j in range(m):
+            q = neighbourhoods[b, j]
+            dx, dy, dz = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
+            xx += dx * dx
+            yy += dy * dy
+            zz += dz * dz
+            xy += dx * dy
+            xz += dx * dz
+            yz += dy * dz
+        scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx / m, yy / m, zz / m
+        scatter[0, 1] = scatter[1, 0] = xy / m
+        scatter[0, 2] = scatter[2, 0] = xz / m
+        scatter[1, 2] = scatter[2, 1] = yz / m
+        symmetric_eigen(scatter, vectors)
+        low = smallest(scatter)
+        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        radius2 = 0.0
+        for i in range(3):
+            if i != low:
+                radius2 += scatter[i, i]
+        p = neighbourhoods[b, 0]
+        ox, oy, oz = points[p, 0] - cx, points[p, 1] - cy, points[p, 2] - cz
+        h = ox * nx + oy * ny + oz * nz
+        ox, oy, oz = ox - h * nx, oy - h * ny, oz - h * nz
+        s = neighbourhoods[b, sheet_rank]
+        rx, ry, rz = points[s, 0] - points[p, 0], points[s, 1] - points[p, 1], \
+            points[s, 2] - points[p, 2]
+        if radius2 > 0:
+            offset[b] = math.sqrt((ox * ox + oy * oy + oz * oz) / max(radius2, 1e-300))
+            ratio[b] = m * (rx * rx + ry * ry + rz * rz) / max(2 * radius2 * sheet_rank, 1e-300)
+        else:
+            offset[b] = 0.0
+            ratio[b] = 0.0
