@@ -9,6 +9,7 @@ answer for live tuning too, as Blender's Detect does by default
     .venv/bin/python bench/cancel_gaps.py [--tuning] [SPACING ...]
 """
 
+import argparse
 import os
 import sys
 import time
@@ -43,7 +44,11 @@ def main(runs, tuning=False):
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    tuned = "--tuning" in args
-    given = [(float(s), 0.4) for s in args if s != "--tuning"]
-    main(given or [(0.25, 0.4), (0.12, 0.4), (0.08, 0.4), (0.08, 3.0)], tuned)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("spacing", nargs="*", type=float,
+                        help="sample spacings of the cube with a hole (0.4 %% jitter each); "
+                             "default: 0.25, 0.12, 0.08 and 0.08 at 3 %%")
+    parser.add_argument("--tuning", action="store_true", help="find live tuning's answer too")
+    args = parser.parse_args()
+    given = [(s, 0.4) for s in args.spacing]
+    main(given or [(0.25, 0.4), (0.12, 0.4), (0.08, 0.4), (0.08, 3.0)], args.tuning)

@@ -19,6 +19,9 @@ tested without Blender. Importing it needs no scipy either: the detector
 can explain a broken scipy.
 """
 
+import importlib
+import sys
+
 from .detect.parameters import Parameters
 from .progress import Cancelled
 
@@ -31,8 +34,23 @@ __all__ = ["detect", "feature_lines", "DetectionResult", "Parameters", "Cancelle
 def detect(points, params: Parameters = Parameters(), progress=None, cancel=None, workers=None,
            tuning=False):
     """Find the sharp feature points of a cloud: :func:`core.detect.detector.detect`."""
-    from .detect.detector import detect as run
+    run = _detector(cancel)
     return run(points, params, progress=progress, cancel=cancel, workers=workers, tuning=tuning)
+
+
+def _detector(cancel):
+    """core.detect.detector.detect. Its first import (scipy.spatial among
+    others: 0.3 to 0.5 s on a 2-core machine) runs on a helper thread while
+    ``cancel`` is polled, so that the 0.2 s cancel promise holds from the
+    first call of a process on (docs/results.md, Speed)."""
+    name = __name__ + ".detect.detector"
+    if cancel is not None and name not in sys.modules:
+        from .progress import Progress
+        prog = Progress(None, cancel)
+        prog.tick(force=True)
+        prog.call(importlib.import_module, name)
+    from .detect.detector import detect as run
+    return run
 
 
 _LAZY = {"DetectionResult": ".detect.detector", "feature_lines": ".lines.chaining",
@@ -42,6 +60,5 @@ _LAZY = {"DetectionResult": ".detect.detector", "feature_lines": ".lines.chainin
 
 def __getattr__(name):
     if name in _LAZY:
-        import importlib
         return getattr(importlib.import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

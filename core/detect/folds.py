@@ -61,7 +61,7 @@ from . import kernels
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
 #: Points per block: bounds the (block, k, 3) arrays and the time between ticks.
-BLOCK = 8192
+BLOCK = 4096
 
 
 def _plane_moments(points: np.ndarray, nb: np.ndarray):

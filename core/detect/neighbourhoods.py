@@ -28,8 +28,9 @@ def normalised_frame(points: np.ndarray) -> np.ndarray:
     return centred / radius if radius > 0 else centred
 
 
-#: Points per kd-tree query call, so that progress and cancel checks come often.
-QUERY_CHUNK = 32768
+#: Points per kd-tree query call, so that progress and cancel checks come often
+#: (a call of 32,768 at k = 20 took up to 0.22 s on a busy 2-core machine).
+QUERY_CHUNK = 16384
 #: ... and at most this many neighbour ranks per call in all (QUERY_CHUNK
 #: points at k = 20): a strided query that reaches the 320th neighbour takes
 #: proportionally fewer points per call, or one call would outlast the 0.2 s

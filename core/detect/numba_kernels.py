@@ -477,6 +477,38 @@ def repeated_share(points, centres, neighbours, k, min_sine, cos_limit, out):
         out[b] = repeated / count if count else 0.0
 
 
+@numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _centred_scatter(points, row, divisor, scatter):
+    """The centroid (x, y, z) of the points ``row`` (M,) indexes, and their
+    scatter about it over ``divisor`` into scatter (3, 3): 1 gives the sums
+    of products (a division by 1 is exact), M their covariance."""
+    m = row.shape[0]
+    cx = cy = cz = 0.0
+    for j in range(m):
+        q = row[j]
+        cx += points[q, 0]
+        cy += points[q, 1]
+        cz += points[q, 2]
+    cx /= m
+    cy /= m
+    cz /= m
+    xx = yy = zz = xy = xz = yz = 0.0
+    for j in range(m):
+        q = row[j]
+        dx, dy, dz = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
+        xx += dx * dx
+        yy += dy * dy
+        zz += dz * dz
+        xy += dx * dy
+        xz += dx * dz
+        yz += dy * dz
+    scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx / divisor, yy / divisor, zz / divisor
+    scatter[0, 1] = scatter[1, 0] = xy / divisor
+    scatter[0, 2] = scatter[2, 0] = xz / divisor
+    scatter[1, 2] = scatter[2, 1] = yz / divisor
+    return cx, cy, cz
+
+
 @njit
 def project_to_planes(points, neighbourhoods, out):
     """out[b] = points[neighbourhoods[b, 0]] moved onto the least-squares
@@ -484,32 +516,9 @@ def project_to_planes(points, neighbourhoods, out):
     whose numpy path it replaces; the normal from Jacobi rotations, so the
     same within rounding): the plane through their centroid, normal to their
     scatter's least principal direction."""
-    k = neighbourhoods.shape[1]
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(neighbourhoods.shape[0]):
-        cx = cy = cz = 0.0
-        for j in range(k):
-            q = neighbourhoods[b, j]
-            cx += points[q, 0]
-            cy += points[q, 1]
-            cz += points[q, 2]
-        cx /= k
-        cy /= k
-        cz /= k
-        xx = yy = zz = xy = xz = yz = 0.0
-        for j in range(k):
-            q = neighbourhoods[b, j]
-            dx, dy, dz = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
-            xx += dx * dx
-            yy += dy * dy
-            zz += dz * dz
-            xy += dx * dy
-            xz += dx * dz
-            yz += dy * dz
-        scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx, yy, zz
-        scatter[0, 1] = scatter[1, 0] = xy
-        scatter[0, 2] = scatter[2, 0] = xz
-        scatter[1, 2] = scatter[2, 1] = yz
+        cx, cy, cz = _centred_scatter(points, neighbourhoods[b], 1.0, scatter)
         symmetric_eigen(scatter, vectors)
         low = smallest(scatter)
         nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
@@ -532,29 +541,7 @@ def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
     m = neighbourhoods.shape[1]
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(neighbourhoods.shape[0]):
-        cx = cy = cz = 0.0
-        for j in range(m):
-            q = neighbourhoods[b, j]
-            cx += points[q, 0]
-            cy += points[q, 1]
-            cz += points[q, 2]
-        cx /= m
-        cy /= m
-        cz /= m
-        xx = yy = zz = xy = xz = yz = 0.0
-        for j in range(m):
-            q = neighbourhoods[b, j]
-            dx, dy, dz = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
-            xx += dx * dx
-            yy += dy * dy
-            zz += dz * dz
-            xy += dx * dy
-            xz += dx * dz
-            yz += dy * dz
-        scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx / m, yy / m, zz / m
-        scatter[0, 1] = scatter[1, 0] = xy / m
-        scatter[0, 2] = scatter[2, 0] = xz / m
-        scatter[1, 2] = scatter[2, 1] = yz / m
+        cx, cy, cz = _centred_scatter(points, neighbourhoods[b], m, scatter)
         symmetric_eigen(scatter, vectors)
         low = smallest(scatter)
         nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
