@@ -1,12 +1,13 @@
 """Compiled kernels for the hot loops: the flatness test (§3), the Gauss
-map clustering (§3, eq. 3–4), the cluster analysis (§3, Analysis) and the
-denoising projection (core/detect/noise.py), per point, with numba.
+map clustering (§3, eq. 3–4), the cluster analysis (§3, Analysis), the
+denoising projection (core/detect/noise.py) and the fold test's plane
+moments (core/detect/folds.py), per point, with numba.
 
 numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
 not (a numpy numba does not support, an unbundled install), it returns None
 and the numpy paths in core/detect/flatness.py, core/detect/clustering.py,
-core/detect/classify.py and core/detect/noise.py run. Both give the same
+core/detect/classify.py, core/detect/noise.py and core/detect/folds.py run. Both give the same
 results; tests compare them on random and real neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 

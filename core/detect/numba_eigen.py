@@ -2,7 +2,7 @@
 for the compiled kernels (core/detect/numba_kernels.py): the principal axis
 of a neighbourhood's Gauss-map lines in the flatness test (§3, "Flatness"),
 and the normal of a neighbourhood's least-squares plane in the denoising
-projection (core/detect/noise.py).
+projection (core/detect/noise.py) and the fold test (core/detect/folds.py).
 
 Why not numba's ``np.linalg.eigh``: for a 3×3 matrix it allocates its
 result and work arrays and calls LAPACK, which took 60 % of the flatness
