@@ -52,11 +52,10 @@ def test_progress_rises_to_one_and_cancel_stops_the_run(cube):
         detect(points, cancel=cancel)
 
 
-
 def test_the_first_call_of_a_process_polls_cancel_while_the_detector_loads():
     """The first detect() of a process imports the detector (scipy.spatial
-    among others, 0.3 to 0.5 s): cancel is polled during that import, and a
-    cancel then stops the call before any detection."""
+    among others, 0.3 to 0.5 s): cancel is polled before that import (and
+    then while it runs), so a cancel stops the call before any detection."""
     script = (
         "import sys, numpy as np\n"
         "from core import Cancelled, detect\n"
@@ -71,6 +70,7 @@ def test_the_first_call_of_a_process_polls_cancel_while_the_detector_loads():
     proc = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert proc.stdout.strip() == "cancelled [False]", proc.stdout + proc.stderr
+
 
 def test_detect_refuses_bad_input_with_a_reason():
     with pytest.raises(ValueError, match="N x 3"):

@@ -7,8 +7,9 @@ numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
 not (a numpy numba does not support, an unbundled install), it returns None
 and the numpy paths in core/detect/flatness.py, core/detect/clustering.py,
-core/detect/classify.py, core/detect/noise.py and core/detect/folds.py run. Both give the same
-results; tests compare them on random and real neighbourhoods.
+core/detect/classify.py, core/detect/noise.py and core/detect/folds.py
+run. Both give the same results; tests compare them on random and real
+neighbourhoods.
 ``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
 
 numba compiles the kernels on a machine's first run (measured in

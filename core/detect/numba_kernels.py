@@ -91,7 +91,9 @@ def _deviation(lines, valid, n, cos, tensor, vectors):
     """core/flatness.line_deviation of one line set (the median angle); cos:
     (n,) and tensor, vectors: (3, 3) work space. The principal axis comes
     from Jacobi rotations (core/detect/numba_eigen.py), not LAPACK: the same
-    axis within rounding, a quarter of the time."""
+    axis within rounding, a quarter of the time. The sums stay in scalars,
+    not numba_analysis._add_outer's array: through the array this kernel
+    took 10 % longer (5.5 against 5.0 µs a point, alternating runs)."""
     xx = yy = zz = xy = xz = yz = 0.0
     count = 0
     for t in range(n):
@@ -481,7 +483,8 @@ def repeated_share(points, centres, neighbours, k, min_sine, cos_limit, out):
 def _centred_scatter(points, row, divisor, scatter):
     """The centroid (x, y, z) of the points ``row`` (M,) indexes, and their
     scatter about it over ``divisor`` into scatter (3, 3): 1 gives the sums
-    of products (a division by 1 is exact), M their covariance."""
+    of products (a division by 1 is exact), M their covariance. Scalar sums,
+    as in _deviation (with _add_outer the fold moments took 4 % longer)."""
     m = row.shape[0]
     cx = cy = cz = 0.0
     for j in range(m):
