@@ -76,6 +76,30 @@ def test_fewer_than_three_lines_have_no_direction():
     assert got[0] == np.inf == line_deviation(lines, valid)[0]
 
 
+@pytest.mark.parametrize("k", [20, 8])
+def test_flat_flags_decide_as_the_median_angle_does_even_at_the_threshold(k):
+    """The counting test (no median) must flag exactly the points whose
+    measure is below the threshold, also where a point's measure is the
+    threshold itself or within the counting margin of it (the median's
+    fallback), and for thresholds beyond 90° (every point with lines is flat)."""
+    points = _noisy_hole(noise=0.8)
+    nbr = nearest_neighbours(points, 20)
+    which = np.arange(0, len(points), 5)
+    compiled = kernels.load()
+    measure = np.empty(len(which))
+    compiled.deviation(points, which, np.ascontiguousarray(nbr[which, :k]), k, 0.17, measure)
+    finite = measure[np.isfinite(measure)]
+    at = finite[len(finite) // 2]
+    thresholds = [np.radians(13.5), np.radians(30.0), 2.0, at, np.nextafter(at, np.inf),
+                  at + 0.5e-9, at - 0.5e-9]
+    for threshold in thresholds:
+        got = np.empty(len(which), dtype=bool)
+        compiled.flat_flags(points, which, np.ascontiguousarray(nbr[which, :k]), k, 0.17,
+                            threshold, got)
+        assert (got == (measure < threshold)).all(), threshold
+    assert 0 < (measure < np.radians(30.0)).sum() < len(which)
+
+
 def test_the_clusterings_arccos_is_within_one_ulp_of_libm_and_equal_on_either_path():
     """The clustering's angles (gauss_map.unit_arccos, a rational
     approximation that vectorises) against libm's acos (math.acos: np.arccos

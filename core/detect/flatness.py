@@ -79,10 +79,12 @@ def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: n
                 k: int, min_sine: float, threshold: float) -> np.ndarray:
     """(B,) is_flat of the lines of points ``centres`` over their k nearest
     ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
-    (core/detect/kernels.py), which builds the lines as gauss_map.triangle_lines does."""
-    dev = np.empty(len(centres))
-    compiled.deviation(np.ascontiguousarray(points, dtype=np.float64),
-                       np.ascontiguousarray(centres, dtype=np.int64),
-                       np.ascontiguousarray(neighbours[:, :k], dtype=np.int64), k,
-                       float(min_sine), dev)
-    return dev < threshold
+    (core/detect/kernels.py), which builds the lines as gauss_map.triangle_lines
+    does and compares their median angle with ``threshold`` by counting the
+    lines within it (numba_kernels.flat_flags)."""
+    flat = np.empty(len(centres), dtype=np.bool_)
+    compiled.flat_flags(np.ascontiguousarray(points, dtype=np.float64),
+                        np.ascontiguousarray(centres, dtype=np.int64),
+                        np.ascontiguousarray(neighbours[:, :k], dtype=np.int64), k,
+                        float(min_sine), float(threshold), flat)
+    return flat

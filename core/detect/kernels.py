@@ -89,6 +89,7 @@ def _try_each(k) -> None:
     centres = np.zeros(1, dtype=np.int64)
     nbr = np.array([[1, 2, 3]], dtype=np.int64)
     k.deviation(points, centres, nbr, 3, 0.17, np.empty(1))
+    k.flat_flags(points, centres, nbr, 3, 0.17, 0.2, np.empty(1, dtype=bool))
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))

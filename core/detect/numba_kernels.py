@@ -87,13 +87,15 @@ def _select(a, count, kth):
 
 
 @njit
-def _deviation(lines, valid, n, cos, tensor, vectors):
-    """core/flatness.line_deviation of one line set (the median angle); cos:
-    (n,) and tensor, vectors: (3, 3) work space. The principal axis comes
-    from Jacobi rotations (core/detect/numba_eigen.py), not LAPACK: the same
-    axis within rounding, a quarter of the time. The sums stay in scalars,
-    not numba_analysis._add_outer's array: through the array this kernel
-    took 10 % longer (5.5 against 5.0 µs a point, alternating runs)."""
+def _principal_axis(lines, valid, n, tensor, vectors):
+    """(count, ax, ay, az): the number of valid lines of one line set and
+    the unit principal axis of their orientation tensor (the axis of
+    flatness.principal_axes). tensor, vectors: (3, 3) work space. The axis
+    comes from Jacobi rotations (core/detect/numba_eigen.py), not LAPACK:
+    the same axis within rounding, a quarter of the time. The sums stay in
+    scalars, not numba_analysis._add_outer's array: through the array the
+    flatness kernel took 10 % longer (5.5 against 5.0 µs a point,
+    alternating runs)."""
     xx = yy = zz = xy = xz = yz = 0.0
     count = 0
     for t in range(n):
@@ -107,14 +109,20 @@ def _deviation(lines, valid, n, cos, tensor, vectors):
             yz += y * z
             count += 1
     if count < 3:
-        return np.inf
+        return count, 0.0, 0.0, 0.0
     tensor[0, 0], tensor[1, 1], tensor[2, 2] = xx, yy, zz
     tensor[0, 1] = tensor[1, 0] = xy
     tensor[0, 2] = tensor[2, 0] = xz
     tensor[1, 2] = tensor[2, 1] = yz
     symmetric_eigen(tensor, vectors)
     top = largest(tensor)
-    ax, ay, az = vectors[0, top], vectors[1, top], vectors[2, top]
+    return count, vectors[0, top], vectors[1, top], vectors[2, top]
+
+
+@njit
+def _median_angle(lines, valid, n, count, ax, ay, az, cos):
+    """The median of the valid lines' angles to the axis (ax, ay, az), as
+    flatness.line_deviation ranks it; cos: (n,) work space."""
     c = 0
     for t in range(n):
         if valid[t]:
@@ -123,6 +131,48 @@ def _deviation(lines, valid, n, cos, tensor, vectors):
             c += 1
     mid = _select(cos, count, count - 1 - (count - 1) // 2)
     return math.acos(min(max(mid, 0.0), 1.0))
+
+
+@njit
+def _deviation(lines, valid, n, cos, tensor, vectors):
+    """core/flatness.line_deviation of one line set (the median angle); cos:
+    (n,) and tensor, vectors: (3, 3) work space."""
+    count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
+    if count < 3:
+        return np.inf
+    return _median_angle(lines, valid, n, count, ax, ay, az, cos)
+
+
+#: flat_flags decides by counting where the median cosine is further than
+#: this from the threshold's cosine, and by the median angle itself (the
+#: quickselect and arccos of _deviation) within it: far above the rounding
+#: of either (1e-16), so both give the same answer.
+COUNT_MARGIN = 1e-9
+
+
+@njit
+def _is_flat(lines, valid, n, threshold, cos_above, cos_below, cos, tensor, vectors):
+    """_deviation(...) < threshold, without the median where it can be
+    avoided: the median cosine (the rank (count-1)//2 from the top) lies
+    above a bound c exactly when at least count - rank cosines do. The
+    median's quickselect and arccos took half of the flatness kernel's time
+    (5.4 µs a point, 2.7 without them); by counting it takes 3.3 to 3.6."""
+    count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
+    if count < 3:
+        return False
+    need = 1 + (count - 1) // 2
+    above = 0
+    above_low = 0
+    for t in range(n):
+        if valid[t]:
+            v = min(max(abs(lines[t, 0] * ax + lines[t, 1] * ay + lines[t, 2] * az), 0.0), 1.0)
+            above += v > cos_above
+            above_low += v > cos_below
+    if above >= need:
+        return True
+    if above_low < need:
+        return False
+    return _median_angle(lines, valid, n, count, ax, ay, az, cos) < threshold
 
 
 @njit
@@ -138,6 +188,22 @@ def deviation(points, centres, neighbours, k, min_sine, out):
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
         out[b] = _deviation(lines, valid, n, cos, tensor, vectors)
+
+
+@njit
+def flat_flags(points, centres, neighbours, k, min_sine, threshold, out):
+    """out[b] = whether point centres[b] is flat: its flatness measure
+    (deviation) below ``threshold`` (radians), decided as _is_flat does."""
+    n = k * (k - 1) // 2
+    lines = np.empty((n, 3))
+    valid = np.empty(n, dtype=np.bool_)
+    cos = np.empty(n)
+    tensor, vectors = np.empty((3, 3)), np.empty((3, 3))
+    c = math.cos(min(threshold, 0.5 * math.pi))
+    for b in range(len(centres)):
+        _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
+        out[b] = _is_flat(lines, valid, n, threshold, c + COUNT_MARGIN, c - COUNT_MARGIN, cos,
+                          tensor, vectors)
 
 
 @njit
