@@ -53,6 +53,39 @@ def test_neighbours_exclude_the_point_itself_even_with_duplicates():
     assert (nbr[200:, 0] == np.arange(50)).all()
 
 
+def test_neighbours_taken_in_the_trees_order_are_each_points_own():
+    """The queries run in the tree's order of the points (a cloud stored in
+    no spatial order is queried in compact regions), yet every row is the
+    neighbours of its own point, as a query of that point alone gives, in
+    more chunks than one."""
+    from scipy.spatial import cKDTree
+
+    from core.detect import neighbourhoods
+    from core.detect.folds import fold_points
+    rng = np.random.default_rng(4)
+    p = shapes.jitter(shapes.cube_with_hole(spacing=0.22)[0], 0.8, seed=2)
+    p = np.ascontiguousarray(p[rng.permutation(len(p))])
+    tree = cKDTree(p)
+    assert neighbourhoods._tree_order(tree, p) is tree.indices
+    nbr = neighbourhoods._chunked_query(tree, p, 11, 11, None, finish=neighbourhoods._drop_self,
+                                        out_width=10, order=tree.indices)
+    plain = np.stack([row[row != i][:10] for i, row in enumerate(tree.query(p, 11)[1])])
+    assert np.array_equal(nbr, plain)
+    assert np.array_equal(nearest_neighbours(p, 10, tree), plain)
+    assert len(p) > neighbourhoods.QUERY_CHUNK
+    # The fold test's blocks follow the same order; a copy of the points
+    # (not the tree's own array) is taken in the given order, with the same
+    # answer. A noisy thin plate, shuffled: its rims are fold points.
+    d = Parameters()
+    plate = noisy_sheets(0.9)[0][0]
+    plate = np.ascontiguousarray(plate[rng.permutation(len(plate))])
+    tree = cKDTree(plate)
+    found = fold_points(plate, tree, d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    assert found.sum() > 300
+    assert np.array_equal(found, fold_points(plate.copy(), tree, d.fold_k, d.fold_min_offset,
+                                             d.fold_min_density_ratio))
+
+
 def test_opposite_normals_are_one_line():
     u = np.array([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]])
     d = line_distances(u, np.ones((1, 3), bool))

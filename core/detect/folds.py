@@ -107,20 +107,26 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     compiled = kernels.load(None if tick is None else (lambda: tick(0.0)))
     points = np.ascontiguousarray(points, dtype=np.float64)
 
+    # The blocks follow the tree's order of the points where it holds them
+    # (neighbourhoods._tree_order): each block is then one compact region.
+    order = tree.indices if tree.data is points else np.arange(n)
+
     def measure(start):
         # A block a thread: its query on one core, since the blocks run side by side.
         if tick is not None:
             tick(0.8 * start / n)
-        stop = min(start + BLOCK, n)
-        _, nb = tree.query(points[start:stop], k=k + 1, workers=1)
+        rows = order[start:start + BLOCK]
+        _, nb = tree.query(points[rows], k=k + 1, workers=1)
         # The tree returns the point itself first, except among exact copies,
         # which the detector has removed before.
-        neighbours[start:stop] = nb
+        neighbours[rows] = nb
         if compiled is not None:
+            off, rat = np.empty(len(rows)), np.empty(len(rows))
             compiled.plane_moments(points, np.ascontiguousarray(nb, dtype=np.int64), SHEET_RANK,
-                                   offset[start:stop], ratio[start:stop])
+                                   off, rat)
         else:
-            offset[start:stop], ratio[start:stop] = _plane_moments(points, nb)
+            off, rat = _plane_moments(points, nb)
+        offset[rows], ratio[rows] = off, rat
 
     for_each_block(measure, range(0, n, BLOCK), workers)
     candidates = np.flatnonzero(offset >= min_offset)
