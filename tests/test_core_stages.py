@@ -86,6 +86,37 @@ def test_neighbours_taken_in_the_trees_order_are_each_points_own():
                                              d.fold_min_density_ratio))
 
 
+def test_one_wide_query_serves_the_nearest_rows_the_fold_rows_and_the_sample():
+    """On a noisy cloud that the fold test will see, the detector queries
+    each point's fold_k nearest once: its first k (without the point) must
+    be nearest_neighbours' rows, and the rest the fold test's own; the
+    exactness test and the first noise floor are taken from the sample's
+    rows alone, with the same values as from the whole cloud's."""
+    from scipy.spatial import cKDTree
+
+    from core.detect import neighbourhoods
+    from core.detect.folds import fold_points
+    from core.detect.noise import exact_share, noise_floor, noise_sample
+    d = Parameters()
+    plate = noisy_sheets(0.9)[0][0]
+    tree = cKDTree(plate)
+    near, rows = neighbourhoods.nearest_with_wide(plate, d.k, d.fold_k, tree)
+    plain = nearest_neighbours(plate, d.k, tree)
+    assert np.array_equal(near, plain)
+    assert rows.shape == (len(plate), d.fold_k + 1) and (rows[:, 0] == np.arange(len(plate))).all()
+    args = (d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    found = fold_points(plate, tree, *args, rows=rows)
+    assert found.sum() > 300 and np.array_equal(found, fold_points(plate, tree, *args))
+    sample = noise_sample(len(plate))
+    probe = neighbourhoods.neighbours_of(plate, sample, d.k, tree)
+    assert np.array_equal(probe, plain[sample])
+    angle = np.radians(d.exact_line_deg)
+    assert exact_share(plate, probe[::2], d.k, 0.17, angle, sample_rows=True) == \
+        exact_share(plate, plain, d.k, 0.17, angle)
+    assert noise_floor(plate, probe, [8, 20], 0.17, 0.25, sample=sample) == \
+        noise_floor(plate, plain, [8, 20], 0.17, 0.25)
+
+
 def test_opposite_normals_are_one_line():
     u = np.array([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]])
     d = line_distances(u, np.ones((1, 3), bool))

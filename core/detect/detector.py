@@ -24,10 +24,17 @@ from . import kernels
 from .adaptive import LevelCache, refine
 from .analysis import KIND_CORNER, KIND_EDGE
 from .classify import classify_points
-from .folds import fold_points
+from .folds import SHEET_RANK, fold_points
 from .gap_fill import MIN_SUPPORT, fill_gaps, fills
-from .neighbourhoods import local_spacing, nearest_neighbours, normalised_frame, strided_neighbours
-from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, project_to_local_planes
+from .neighbourhoods import (
+    local_spacing,
+    nearest_neighbours,
+    nearest_with_wide,
+    neighbours_of,
+    normalised_frame,
+    strided_neighbours,
+)
+from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, noise_sample, project_to_local_planes
 from .parameters import Parameters
 from .sigma_sweep import first_pass_flips
 from .tuning import RANGE, Tuning, gather
@@ -133,13 +140,24 @@ def _may_repeat(p: np.ndarray) -> bool:
     return bool((bits[order[same]] == bits[order[same + 1]]).all(axis=1).any())
 
 
+def _first_noise(frame, probe, sample, nominal, params: Parameters, prog: Progress,
+                 workers: int) -> float:
+    """ν(k) of the points as given, capped as :func:`_noise_floors` caps it,
+    from the rows ``probe`` of the noise sample ``sample`` alone."""
+    k_small = min(k for k, _ in nominal)
+    floors = noise_floor(frame, probe, sorted({params.k, k_small}), params.min_triangle_sine,
+                         params.noise_quantile, sample=sample, tick=prog.tick, workers=workers)
+    return min(floors[params.k], floors[k_small])
+
+
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress,
-                  workers: int):
+                  workers: int, first_nu: float | None = None):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes while the noise
     floor is above the target), their k neighbours (strided where it still
     is), ν(k) at each k of the schedule ``nominal``, their plain k nearest
-    neighbours, and whether they were projected."""
+    neighbours, and whether they were projected. first_nu: ν(k) of the
+    points as given, if the caller has measured it (:func:`_first_noise`)."""
     n = len(frame)
     k_small = min(k for k, _ in nominal)
     target = np.radians(params.noise_target_deg)
@@ -157,7 +175,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # its value at the smallest k is structure, not noise.
         return {k: min(v, floors[k_small]) for k, v in floors.items()}
 
-    nu = measured(frame, neighbours)
+    nu = measured(frame, neighbours) if first_nu is None else first_nu
     projected = 0
     while nu > target and projected < DENOISE_ROUNDS:
         # Noise above the target hides the faces from the triangles' normals:
@@ -242,14 +260,28 @@ def detect(points, params: Parameters = Parameters(),
     check_fits(n, params.k)
     frame = normalised_frame(p)
     tree = prog.call(cKDTree, frame)
-    neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
+    nominal = params.levels()
+    fold_k = min(params.fold_k, n - 1)
+    # The exactness test and the first noise floor need the sample's rows
+    # only: they decide, before the cloud's query, whether the fold test
+    # will run, and then one query of its wider rows serves both.
+    sample = noise_sample(n)
+    probe = neighbours_of(frame, sample, params.k, tree, workers=workers)
+    exact = exact_share(frame, probe[::2], params.k, params.min_triangle_sine,
+                        np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
+                        sample_rows=True) >= params.exact_line_share
+    first_nu = None if exact else _first_noise(frame, probe, sample, nominal, params, prog,
+                                               workers)
+    fold_rows = None
+    if (first_nu is not None and first_nu > np.radians(params.noise_target_deg)
+            and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k):
+        neighbours, fold_rows = nearest_with_wide(frame, params.k, fold_k, tree, tick=prog.tick,
+                                                  workers=workers)
+    else:
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
     prog.stage(0.22, 0.27)
     spacing = local_spacing(frame, neighbours, tick=prog.tick)
     prog.stage(0.27, 0.3)
-    exact = exact_share(frame, neighbours, params.k, params.min_triangle_sine,
-                        np.radians(params.exact_line_deg), tick=prog.tick,
-                        workers=workers) >= params.exact_line_share
-    nominal = params.levels()
     projected = False
     plain = neighbours
     if exact:
@@ -259,7 +291,7 @@ def detect(points, params: Parameters = Parameters(),
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
                                                                    nominal, params, prog,
-                                                                   workers)
+                                                                   workers, first_nu)
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     # σ and the flatness threshold are never below the noise floor's angle.
     floor_sigma = params.noise_factor * floor[params.k]
@@ -306,12 +338,13 @@ def detect(points, params: Parameters = Parameters(),
     prog.tick()
     features, source = _with_gaps(frame, detected, plain, spacing, params, fill)
     fold_set = None
-    fold_k = min(params.fold_k, n - 1)
     if projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
         fold_set = fold_points(raw, tree, fold_k, params.fold_min_offset,
-                               params.fold_min_density_ratio, tick=prog.tick, workers=workers)
+                               params.fold_min_density_ratio, tick=prog.tick, workers=workers,
+                               rows=fold_rows)
+    del fold_rows
     folds = None if fold_set is None else fold_set & ~features
     if folds is not None:
         features = features | folds

@@ -87,7 +87,8 @@ def _plane_moments(points: np.ndarray, nb: np.ndarray):
 def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
                 min_density_ratio: float,
                 tick: Optional[Callable[[float], None]] = None,
-                workers: Optional[int] = None) -> np.ndarray:
+                workers: Optional[int] = None,
+                rows: Optional[np.ndarray] = None) -> np.ndarray:
     """(N,) bool: the points on the rim of a two-sheeted surface.
 
     points (N, 3), any unit (all measures are scale-free); tree: their
@@ -95,7 +96,8 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     (in-plane centroid offset over RMS radius); min_density_ratio: the
     two-sheet test, on the median over the point's neighbours. tick: called
     with the fraction done between blocks; workers: threads
-    (core/threads.worker_count).
+    (core/threads.worker_count); rows: each point's k + 1 nearest, itself
+    first, if the caller has them (the tree's query otherwise).
     """
     n = len(points)
     out = np.zeros(n, dtype=bool)
@@ -103,7 +105,8 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
         return out
     offset = np.empty(n)
     ratio = np.empty(n)
-    neighbours = np.empty((n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
+    neighbours = rows if rows is not None else np.empty(
+        (n, k + 1), dtype=np.int32 if n < 2 ** 31 else np.int64)
     compiled = kernels.load(None if tick is None else (lambda: tick(0.0)))
     points = np.ascontiguousarray(points, dtype=np.float64)
 
@@ -115,18 +118,21 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
         # A block a thread: its query on one core, since the blocks run side by side.
         if tick is not None:
             tick(0.8 * start / n)
-        rows = order[start:start + BLOCK]
-        _, nb = tree.query(points[rows], k=k + 1, workers=1)
-        # The tree returns the point itself first, except among exact copies,
-        # which the detector has removed before.
-        neighbours[rows] = nb
+        block = order[start:start + BLOCK]
+        if rows is not None:
+            nb = rows[block]
+        else:
+            _, nb = tree.query(points[block], k=k + 1, workers=1)
+            # The tree returns the point itself first, except among exact
+            # copies, which the detector has removed before.
+            neighbours[block] = nb
         if compiled is not None:
-            off, rat = np.empty(len(rows)), np.empty(len(rows))
+            off, rat = np.empty(len(block)), np.empty(len(block))
             compiled.plane_moments(points, np.ascontiguousarray(nb, dtype=np.int64), SHEET_RANK,
                                    off, rat)
         else:
             off, rat = _plane_moments(points, nb)
-        offset[rows], ratio[rows] = off, rat
+        offset[block], ratio[block] = off, rat
 
     for_each_block(measure, range(0, n, BLOCK), workers)
     candidates = np.flatnonzero(offset >= min_offset)

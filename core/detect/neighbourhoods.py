@@ -42,7 +42,7 @@ def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
                    tick: Optional[Callable[[float], None]],
                    finish: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None,
                    out_width: Optional[int] = None, workers: Optional[int] = None,
-                   order: Optional[np.ndarray] = None) -> np.ndarray:
+                   order: Optional[np.ndarray] = None, dtype=np.int64) -> np.ndarray:
     """The tree's neighbours of ``query`` (M, width), in chunks with a tick
     between them, on ``workers`` threads (core/threads.worker_count);
     ``finish(idx, rows)`` turns the rows ``rows`` (the query points' indices)
@@ -51,8 +51,8 @@ def _chunked_query(tree: cKDTree, query: np.ndarray, k, width: int,
     when the query is the tree's points: each chunk is then one compact
     region, and a cloud stored in no spatial order is queried 2.6 times
     faster (1M points, shuffled: 7.1 s against 2.7). A point's neighbours do
-    not depend on the other points of its call."""
-    out = np.empty((len(query), out_width or width), dtype=np.int64)
+    not depend on the other points of its call. dtype: the rows' integer type."""
+    out = np.empty((len(query), out_width or width), dtype=dtype)
     threads = worker_count(workers)
     deepest = int(np.max(k))
     chunk = max(256, min(QUERY_CHUNK, QUERY_RANKS // deepest))
@@ -100,6 +100,36 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
     tree = cKDTree(points) if tree is None else tree
     return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k,
                           workers=workers, order=_tree_order(tree, points))
+
+
+def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
+                  workers: Optional[int] = None) -> np.ndarray:
+    """(M, k) the rows of :func:`nearest_neighbours` for the points ``which``
+    (M,) alone, from one query: the same rows, since a point's neighbours do
+    not depend on the points queried with it. For a sample (core/detect/noise.py)."""
+    _, idx = tree.query(points[which], k=k + 1, workers=worker_count(workers))
+    return _drop_self(np.asarray(idx).reshape(len(which), k + 1), which)
+
+
+def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
+                      tick: Optional[Callable[[float], None]] = None,
+                      workers: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
+    """(:func:`nearest_neighbours` (N, k) int64, and (N, wide + 1) int32 rows of
+    each point's ``wide`` nearest, itself first) from one query of the wider
+    rows: for a cloud that needs both (the fold test's rows, core/detect/folds.py),
+    one query instead of two. The first k + 1 of the wider rows are the
+    narrower query's where no two neighbours lie at the same distance, which
+    is so on any noisy cloud (the detector asks for these on noisy clouds only)."""
+    rows = _chunked_query(tree, points, wide + 1, wide + 1, tick, workers=workers,
+                          order=_tree_order(tree, points), dtype=np.int32)
+    near = np.empty((len(points), k), dtype=np.int64)
+    for start in range(0, len(points), QUERY_CHUNK):
+        if tick is not None:
+            tick(1.0)
+        stop = min(start + QUERY_CHUNK, len(points))
+        near[start:stop] = _drop_self(rows[start:stop, :k + 1].astype(np.int64),
+                                      np.arange(start, stop))
+    return near, rows
 
 
 def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray,
