@@ -140,12 +140,16 @@ def _may_repeat(p: np.ndarray) -> bool:
     return bool((bits[order[same]] == bits[order[same + 1]]).all(axis=1).any())
 
 
-def _first_noise(frame, probe, sample, nominal, params: Parameters, prog: Progress,
-                 workers: int) -> float:
-    """ν(k) of the points as given, capped as :func:`_noise_floors` caps it,
-    from the rows ``probe`` of the noise sample ``sample`` alone."""
+def _noise_at_k(frame, rows, sample, nominal, params: Parameters, prog: Progress,
+                workers: int) -> float:
+    """ν(k) of the points ``frame``, from the rows ``rows`` of the noise
+    sample ``sample`` alone, capped at its value at the schedule's smallest
+    k: noise tilts the triangles of a small neighbourhood at least as much
+    as those of a large one (their edges are shorter), while curvature and
+    nearby features tilt the large one's more, so what ν gains above its
+    value at the smallest k is structure, not noise."""
     k_small = min(k for k, _ in nominal)
-    floors = noise_floor(frame, probe, sorted({params.k, k_small}), params.min_triangle_sine,
+    floors = noise_floor(frame, rows, sorted({params.k, k_small}), params.min_triangle_sine,
                          params.noise_quantile, sample=sample, tick=prog.tick, workers=workers)
     return min(floors[params.k], floors[k_small])
 
@@ -157,22 +161,18 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     floor is above the target), their k neighbours (strided where it still
     is), ν(k) at each k of the schedule ``nominal``, their plain k nearest
     neighbours, and whether they were projected. first_nu: ν(k) of the
-    points as given, if the caller has measured it (:func:`_first_noise`)."""
+    points as given, if the caller has measured it (:func:`_noise_at_k`)."""
     n = len(frame)
     k_small = min(k for k, _ in nominal)
     target = np.radians(params.noise_target_deg)
 
+    sample = noise_sample(n)
+
     def measured(frame, neighbours) -> float:
-        floors = noise_floor(frame, neighbours, sorted({params.k, k_small}),
-                             params.min_triangle_sine, params.noise_quantile, tick=prog.tick,
-                             workers=workers)
-        return capped(floors)[params.k]
+        return _noise_at_k(frame, neighbours[sample], sample, nominal, params, prog, workers)
 
     def capped(floors: dict) -> dict:
-        # Noise tilts the triangles of a small neighbourhood at least as much
-        # as those of a large one (their edges are shorter), while curvature
-        # and nearby features tilt the large one's more: what ν gains above
-        # its value at the smallest k is structure, not noise.
+        # As _noise_at_k caps ν(k), at every k of the schedule.
         return {k: min(v, floors[k_small]) for k, v in floors.items()}
 
     nu = measured(frame, neighbours) if first_nu is None else first_nu
@@ -270,8 +270,8 @@ def detect(points, params: Parameters = Parameters(),
     exact = exact_share(frame, probe[::2], params.k, params.min_triangle_sine,
                         np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
                         sample_rows=True) >= params.exact_line_share
-    first_nu = None if exact else _first_noise(frame, probe, sample, nominal, params, prog,
-                                               workers)
+    first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,
+                                              workers)
     fold_rows = None
     if (first_nu is not None and first_nu > np.radians(params.noise_target_deg)
             and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k):
