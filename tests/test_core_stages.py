@@ -66,7 +66,7 @@ def test_neighbours_taken_in_the_trees_order_are_each_points_own():
     p = shapes.jitter(shapes.cube_with_hole(spacing=0.22)[0], 0.8, seed=2)
     p = np.ascontiguousarray(p[rng.permutation(len(p))])
     tree = cKDTree(p)
-    assert neighbourhoods._tree_order(tree, p) is tree.indices
+    assert neighbourhoods.tree_order(tree, p) is tree.indices
     nbr = neighbourhoods._chunked_query(tree, p, 11, 11, None, finish=neighbourhoods._drop_self,
                                         out_width=10, order=tree.indices)
     plain = np.stack([row[row != i][:10] for i, row in enumerate(tree.query(p, 11)[1])])
@@ -111,7 +111,7 @@ def test_one_wide_query_serves_the_nearest_rows_the_fold_rows_and_the_sample():
     probe = neighbourhoods.neighbours_of(plate, sample, d.k, tree)
     assert np.array_equal(probe, plain[sample])
     angle = np.radians(d.exact_line_deg)
-    assert exact_share(plate, probe[::2], d.k, 0.17, angle, sample_rows=True) == \
+    assert exact_share(plate, probe, d.k, 0.17, angle, sample_rows=True) == \
         exact_share(plate, plain, d.k, 0.17, angle)
     assert noise_floor(plate, probe, [8, 20], 0.17, 0.25, sample=sample) == \
         noise_floor(plate, plain, [8, 20], 0.17, 0.25)

@@ -267,7 +267,7 @@ def detect(points, params: Parameters = Parameters(),
     # will run, and then one query of its wider rows serves both.
     sample = noise_sample(n)
     probe = neighbours_of(frame, sample, params.k, tree, workers=workers)
-    exact = exact_share(frame, probe[::2], params.k, params.min_triangle_sine,
+    exact = exact_share(frame, probe, params.k, params.min_triangle_sine,
                         np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
                         sample_rows=True) >= params.exact_line_share
     first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,

@@ -57,6 +57,7 @@ from scipy.spatial import cKDTree
 
 from ..threads import for_each_block
 from . import kernels
+from .neighbourhoods import tree_order
 
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
@@ -110,9 +111,11 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
     compiled = kernels.load(None if tick is None else (lambda: tick(0.0)))
     points = np.ascontiguousarray(points, dtype=np.float64)
 
-    # The blocks follow the tree's order of the points where it holds them
-    # (neighbourhoods._tree_order): each block is then one compact region.
-    order = tree.indices if tree.data is points else np.arange(n)
+    # The blocks follow the tree's order of the points where it holds them:
+    # each block is then one compact region.
+    order = tree_order(tree, points)
+    if order is None:
+        order = np.arange(n)
 
     def measure(start):
         # A block a thread: its query on one core, since the blocks run side by side.

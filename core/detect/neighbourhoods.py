@@ -80,7 +80,7 @@ def _drop_self(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return idx[keep].reshape(m, width - 1)
 
 
-def _tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
+def tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
     """The tree's own order of its points when ``query`` is the very array
     the tree holds (the detector's case: cKDTree keeps a float64 C-ordered
     array as it is), else None (the given order)."""
@@ -99,7 +99,7 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
     """
     tree = cKDTree(points) if tree is None else tree
     return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k,
-                          workers=workers, order=_tree_order(tree, points))
+                          workers=workers, order=tree_order(tree, points))
 
 
 def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
@@ -120,16 +120,16 @@ def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
     one query instead of two. The first k + 1 of the wider rows are the
     narrower query's where no two neighbours lie at the same distance, which
     is so on any noisy cloud (the detector asks for these on noisy clouds only)."""
-    rows = _chunked_query(tree, points, wide + 1, wide + 1, tick, workers=workers,
-                          order=_tree_order(tree, points), dtype=np.int32)
     near = np.empty((len(points), k), dtype=np.int64)
-    for start in range(0, len(points), QUERY_CHUNK):
-        if tick is not None:
-            tick(1.0)
-        stop = min(start + QUERY_CHUNK, len(points))
-        near[start:stop] = _drop_self(rows[start:stop, :k + 1].astype(np.int64),
-                                      np.arange(start, stop))
-    return near, rows
+
+    def keep_nearest(idx, rows):
+        # Each chunk's narrow rows while it is at hand, not in a second pass.
+        near[rows] = _drop_self(idx[:, :k + 1], rows)
+        return idx
+
+    wider = _chunked_query(tree, points, wide + 1, wide + 1, tick, finish=keep_nearest,
+                           workers=workers, order=tree_order(tree, points), dtype=np.int32)
+    return near, wider
 
 
 def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray,
@@ -145,7 +145,7 @@ def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray
     """
     ranks = [1 + stride * j for j in range(1, k + 1)]      # rank 1 is the point itself
     idx = _chunked_query(tree, query, ranks, k, tick, workers=workers,
-                         order=_tree_order(tree, query))
+                         order=tree_order(tree, query))
     # With duplicates the point itself can sit at a later rank; any later
     # entry then stands in for it (a copy or a near point, harmless either way).
     is_self = idx == query_index[:, None]

@@ -124,16 +124,15 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
     rank M // 2 of M): at least half of the sample reach it.
 
     points (N, 3), neighbours (N, >= k) over the whole cloud, or, with
-    ``sample_rows``, the rows of the sample ``noise_sample(N)[::2]`` alone
-    (in its order). A sample of at most SAMPLE_POINTS / 2 points, in blocks
-    (B·n² cosines each).
+    ``sample_rows``, the rows of the noise sample ``noise_sample(N)`` alone
+    (in its order), as :func:`noise_floor` takes them. Every second point of
+    that sample: at most SAMPLE_POINTS / 2 points, in blocks (B·n² cosines
+    each).
     """
     sample = noise_sample(len(points))[::2]
     if not len(sample):
         return 0.0
-
-    def rows_of(start, stop):
-        return neighbours[start:stop] if sample_rows else neighbours[sample[start:stop]]
+    rows_of_sample = neighbours[::2] if sample_rows else neighbours[sample]
 
     limit = np.cos(max_angle)
     share = np.empty(len(sample))
@@ -147,13 +146,14 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
         rows = sample[start:stop]
         if compiled is not None:
             compiled.repeated_share(pts, np.ascontiguousarray(rows, dtype=np.int64),
-                                    np.ascontiguousarray(rows_of(start, stop)[:, :k],
+                                    np.ascontiguousarray(rows_of_sample[start:stop, :k],
                                                          dtype=np.int64), k,
                                     float(min_sine), float(limit), share[start:stop])
             return
         for at in range(start, stop, 100):  # numpy: 100 points' n² cosines at a time
             part = sample[at:min(at + 100, stop)]
-            lines, valid = triangle_lines(points, part, rows_of(at, at + len(part)), k, min_sine)
+            lines, valid = triangle_lines(points, part, rows_of_sample[at:at + len(part)], k,
+                                          min_sine)
             cos = np.abs(np.matmul(lines, lines.transpose(0, 2, 1)))
             n = lines.shape[1]
             cos[:, np.arange(n), np.arange(n)] = 0.0      # invalid lines are zero: never close
