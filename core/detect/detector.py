@@ -27,6 +27,7 @@ from .classify import classify_points
 from .folds import SHEET_RANK, fold_points
 from .gap_fill import MIN_SUPPORT, fill_gaps, fills
 from .neighbourhoods import (
+    LazyTree,
     local_spacing,
     nearest_neighbours,
     nearest_with_wide,
@@ -155,13 +156,17 @@ def _noise_at_k(frame, rows, sample, nominal, params: Parameters, prog: Progress
 
 
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress,
-                  workers: int, first_nu: float | None = None):
+                  workers: int, first_nu: float | None = None, reach=None):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes while the noise
     floor is above the target), their k neighbours (strided where it still
     is), ν(k) at each k of the schedule ``nominal``, their plain k nearest
     neighbours, and whether they were projected. first_nu: ν(k) of the
-    points as given, if the caller has measured it (:func:`_noise_at_k`)."""
+    points as given, if the caller has measured it (:func:`_noise_at_k`).
+    reach: the typical reach of the rows, for the cells' queries
+    (neighbourhoods.nearest_neighbours); a projection moves the points by
+    about the noise, far less than a neighbourhood's reach, so the one
+    measured on the given points serves the projected ones too."""
     n = len(frame)
     k_small = min(k for k, _ in nominal)
     target = np.radians(params.noise_target_deg)
@@ -182,8 +187,9 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # projecting onto the local planes removes it across the surface.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
                                         workers=workers, neighbours=neighbours)
-        tree = prog.call(cKDTree, frame)
-        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
+        tree = LazyTree(frame, lambda points: prog.call(cKDTree, points))
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
+                                        reach=reach)
         nu = measured(frame, neighbours)
         projected += 1
     plain = neighbours
@@ -197,6 +203,12 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
                         params.min_triangle_sine, params.noise_quantile, tick=prog.tick,
                         workers=workers)
     return frame, neighbours, capped(floor), plain, projected > 0
+
+
+def _typical_reach(frame: np.ndarray, rows: np.ndarray, sample: np.ndarray) -> float:
+    """The median distance from the points ``sample`` to the last of their
+    nearest ``rows`` (M, k): what sizes the cells of the kNN queries."""
+    return float(np.median(np.linalg.norm(frame[rows[:, -1]] - frame[sample], axis=1)))
 
 
 def _fill_donors(filled: np.ndarray, detected: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
@@ -272,13 +284,17 @@ def detect(points, params: Parameters = Parameters(),
                         sample_rows=True) >= params.exact_line_share
     first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,
                                               workers)
+    # On an exact cloud ties are everywhere, and the tree alone decides
+    # their order; elsewhere the cells answer (core/detect/cell_grid.py).
+    reach = None if exact else (params.k, _typical_reach(frame, probe, sample))
     fold_rows = None
     if (first_nu is not None and first_nu > np.radians(params.noise_target_deg)
             and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k):
         neighbours, fold_rows = nearest_with_wide(frame, params.k, fold_k, tree, tick=prog.tick,
-                                                  workers=workers)
+                                                  workers=workers, reach=reach)
     else:
-        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers)
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
+                                        reach=reach)
     prog.stage(0.22, 0.27)
     spacing = local_spacing(frame, neighbours, tick=prog.tick)
     prog.stage(0.27, 0.3)
@@ -291,7 +307,7 @@ def detect(points, params: Parameters = Parameters(),
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
                                                                    nominal, params, prog,
-                                                                   workers, first_nu)
+                                                                   workers, first_nu, reach)
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     # σ and the flatness threshold are never below the noise floor's angle.
     floor_sigma = params.noise_factor * floor[params.k]

@@ -1,7 +1,8 @@
 """Compiled kernels for the hot loops: the flatness test (§3), the Gauss
 map clustering (§3, eq. 3–4), the cluster analysis (§3, Analysis), the
-denoising projection (core/detect/noise.py) and the fold test's plane
-moments (core/detect/folds.py), per point, with numba.
+denoising projection (core/detect/noise.py), the fold test's plane
+moments (core/detect/folds.py) and the kNN rows from cells
+(core/detect/cell_grid.py), per point, with numba.
 
 numba is optional. Where it imports (the bundled wheels in Blender, the dev
 venv), :func:`load` returns this module's compiled functions; where it does
@@ -104,6 +105,14 @@ def _try_each(k) -> None:
                      np.empty((1, 3), dtype=np.int64),
                      np.empty((1, 3), dtype=np.int64), np.empty((1, 3)),
                      np.empty(1, dtype=np.int64), np.empty(1, dtype=np.int64))
+    one = np.zeros(1, dtype=np.int64)
+    everyone = np.arange(4, dtype=np.int64)
+    rings = np.zeros((2, 9), dtype=np.int64)
+    for dtype in (np.int64, np.int32):  # the kNN rows and the fold test's wider rows
+        k.grid_nearest(points, everyone, one, np.array([0, 4], dtype=np.int64),
+                       np.array([0, 1], dtype=np.int64), np.zeros(3), 2.0,
+                       np.ones(3, dtype=np.int64), rings, rings, points, everyone, 2, 1, 100,
+                       np.empty((4, 1), dtype=dtype), np.empty(4, dtype=bool))
     labels = np.zeros((1, 3), dtype=np.int64)
     pairs = np.array([0, 0, 1], dtype=np.int64), np.array([1, 2, 2], dtype=np.int64)
     k.analyse_points(points, np.ones(4), nbr, centres, lines, np.ones((1, 3), dtype=bool), labels,

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..threads import worker_count
+from .cell_grid import cell_size, grid_rows
 
 
 def normalised_frame(points: np.ndarray) -> np.ndarray:
@@ -89,15 +90,50 @@ def tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
     return None
 
 
+class LazyTree:
+    """The kd-tree of ``points``, built by ``build(points)`` on first use.
+
+    After a projection onto the local planes the cells (core/detect/cell_grid.py)
+    usually answer every query, and the tree is then never built. ``build``
+    is the detector's polling call (Progress.call), so that a cancel is
+    heard while a large tree is built.
+    """
+
+    def __init__(self, points: np.ndarray, build: Callable = cKDTree):
+        self._points, self._build, self._tree = points, build, None
+
+    def __getattr__(self, name):
+        # Only for what the instance lacks: the tree's own attributes.
+        if self._tree is None:
+            self._tree = self._build(self._points)
+        return getattr(self._tree, name)
+
+
 def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
                        tick: Optional[Callable[[float], None]] = None,
-                       workers: Optional[int] = None) -> np.ndarray:
+                       workers: Optional[int] = None,
+                       reach: Optional[tuple[int, float]] = None) -> np.ndarray:
     """(N, k) int64 indices of each point's k nearest other points, nearest first.
 
     The point itself is never among its neighbours, even where duplicates make
     the tree return a copy first. ``tick`` is called with the fraction done.
+    reach: (m, r), the typical distance r from a point to its m-th nearest,
+    where known: the rows then come from the cells (core/detect/cell_grid.py),
+    the same rows, with the tree asked only for those the cells cannot
+    certify.
     """
     tree = cKDTree(points) if tree is None else tree
+
+    def from_tree(rows):
+        return _chunked_query(tree, points[rows], k + 1, k + 1, tick,
+                              finish=lambda idx, at: _drop_self(idx, rows[at]), out_width=k,
+                              workers=workers)
+
+    if reach is not None:
+        near = grid_rows(points, k + 1, cell_size(reach[1], reach[0], k + 1), from_tree, tick,
+                         workers, itself=False)
+        if near is not None:
+            return near
     return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k,
                           workers=workers, order=tree_order(tree, points))
 
@@ -113,13 +149,29 @@ def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
 
 def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
                       tick: Optional[Callable[[float], None]] = None,
-                      workers: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
+                      workers: Optional[int] = None,
+                      reach: Optional[tuple[int, float]] = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """(:func:`nearest_neighbours` (N, k) int64, and (N, wide + 1) int32 rows of
     each point's ``wide`` nearest, itself first) from one query of the wider
     rows: for a cloud that needs both (the fold test's rows, core/detect/folds.py),
     one query instead of two. The first k + 1 of the wider rows are the
     narrower query's where no two neighbours lie at the same distance, which
-    is so on any noisy cloud (the detector asks for these on noisy clouds only)."""
+    is so on any noisy cloud (the detector asks for these on noisy clouds only).
+    reach: as :func:`nearest_neighbours` takes it."""
+    if reach is not None:
+        def from_tree(rows):
+            return _chunked_query(tree, points[rows], wide + 1, wide + 1, tick, workers=workers,
+                                  dtype=np.int32)
+
+        wider = grid_rows(points, wide + 1, cell_size(reach[1], reach[0], wide + 1), from_tree,
+                          tick, workers, dtype=np.int32)
+        if wider is not None:
+            near = np.empty((len(points), k), dtype=np.int64)
+            for start in range(0, len(points), QUERY_CHUNK):
+                rows = np.arange(start, min(start + QUERY_CHUNK, len(points)))
+                near[rows] = _drop_self(wider[rows, :k + 1].astype(np.int64), rows)
+            return near, wider
     near = np.empty((len(points), k), dtype=np.int64)
 
     def keep_nearest(idx, rows):

@@ -631,3 +631,101 @@ def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
         else:
             offset[b] = 0.0
             ratio[b] = 0.0
+
+
+@njit
+def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims, ring_x,
+                 ring_y, points, rows, width, skip, most, out, failed):
+    """For each point q = rows[r] of ``points`` (N, 3): out[q] (width - skip,)
+    its ``width`` nearest points, itself first, nearest first, as the
+    kd-tree's query gives them, less the first ``skip`` (1: the point
+    itself); failed[q] where the cells cannot certify that
+    (core/detect/cell_grid.py): the caller asks the kd-tree for those rows.
+
+    cells (N, 3): the points sorted by cell, order (N,) the index in
+    ``points`` of each; low (3,), size, dims (3,): the grid's corner, cell
+    side and cells per axis; cell_z, cell_start: each
+    occupied cell's z and first row in ``cells`` (one more start at the
+    end); column_start: each (x, y) column's first occupied cell; ring_x,
+    ring_y: the (x, y) offsets of the columns within each reach, nearest
+    first, so that near candidates come first and most later ones fail the
+    comparison with the current farthest.
+
+    A row is certified when its width + 1 nearest candidates all lie closer
+    than the searched block's nearest face (no point outside the block can
+    come between them), the first is the point itself, and no two of those
+    width + 1 distances are within 1e-12 of each other (with ties the
+    order is the tree's business). Reaches 1, 2, 3 cells are tried; a
+    point with more than ``most`` candidates fails instead (a cluster far
+    denser than the cells are sized for)."""
+    nx, ny = dims[0], dims[1]
+    keep = width + 1
+    best_d = np.empty(keep)
+    best_j = np.empty(keep, dtype=np.int64)
+    for r in range(len(rows)):
+        q = rows[r]
+        x, y, z = points[q, 0], points[q, 1], points[q, 2]
+        cx = int(math.floor((x - low[0]) / size))
+        cy = int(math.floor((y - low[1]) / size))
+        cz = int(math.floor((z - low[2]) / size))
+        certified = False
+        for reach in range(1, ring_x.shape[0]):
+            face = min(x - (low[0] + (cx - reach) * size), low[0] + (cx + reach + 1) * size - x,
+                       y - (low[1] + (cy - reach) * size), low[1] + (cy + reach + 1) * size - y,
+                       z - (low[2] + (cz - reach) * size), low[2] + (cz + reach + 1) * size - z)
+            # Only candidates inside the face's sphere can be certified.
+            worst = face * face * (1.0 - 1e-9)
+            count = 0
+            scanned = 0
+            side = 2 * reach + 1
+            for o in range(side * side):
+                ix = cx + ring_x[reach, o]
+                iy = cy + ring_y[reach, o]
+                if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+                    continue
+                column = ix * ny + iy
+                c = column_start[column]
+                end = column_start[column + 1]
+                while c < end and cell_z[c] < cz - reach:
+                    c += 1
+                while c < end and cell_z[c] <= cz + reach:
+                    scanned += cell_start[c + 1] - cell_start[c]
+                    for j in range(cell_start[c], cell_start[c + 1]):
+                        dx = cells[j, 0] - x
+                        dy = cells[j, 1] - y
+                        dz = cells[j, 2] - z
+                        d = dx * dx + dy * dy + dz * dz
+                        if d >= worst:
+                            continue
+                        if count < keep:
+                            t = count
+                            count += 1
+                        else:
+                            t = keep - 1
+                        while t > 0 and best_d[t - 1] > d:
+                            best_d[t] = best_d[t - 1]
+                            best_j[t] = best_j[t - 1]
+                            t -= 1
+                        best_d[t] = d
+                        best_j[t] = j
+                        if count == keep:
+                            worst = best_d[keep - 1]
+                    c += 1
+                if scanned > most:
+                    break
+            if scanned > most:
+                break
+            if count == keep:
+                certified = True
+                break
+        if certified:
+            certified = order[best_j[0]] == q and best_d[1] > 0.0
+        if certified:
+            for t in range(1, keep):
+                if best_d[t] - best_d[t - 1] <= 1e-12 * best_d[t]:
+                    certified = False
+                    break
+        failed[q] = not certified
+        if certified:
+            for t in range(skip, width):
+                out[q, t - skip] = order[best_j[t]]
