@@ -133,3 +133,36 @@ def test_the_detectors_queries_from_cells_equal_the_trees(monkeypatch):
     monkeypatch.setenv(kernels.ENV, "numpy")
     assert cell_grid.grid_rows(p, 21, 1.0, None) is None
     assert np.array_equal(nearest_neighbours(p, 20, tree, reach=reach), plain_near)
+
+
+def test_the_sample_from_cells_and_a_run_that_never_builds_a_tree(monkeypatch):
+    """The noise sample's rows from cells sized by the bounding box are the
+    tree's, on a noisy and on an exact cloud; a run on a noisy cloud gets
+    every row from the cells and builds no kd-tree, and its flags are those
+    of a run on the tree alone (the numpy path's queries)."""
+    from core import Parameters, detect
+    from core.detect import detector
+    from core.detect.neighbourhoods import neighbours_of
+    from core.detect.noise import noise_sample
+    noisy = normalised_frame(shapes.jitter(shapes.cube_with_hole(spacing=0.3)[0], 0.4, seed=2))
+    exact = normalised_frame(shapes.cube_with_hole(spacing=0.3)[0])
+    for p in (noisy, exact):
+        tree = cKDTree(p)
+        sample = noise_sample(len(p))
+        assert np.array_equal(neighbours_of(p, sample, 20, tree, cells=True),
+                              neighbours_of(p, sample, 20, tree))
+    builds = []
+
+    def counted(points, *args, **kwargs):
+        builds.append(len(points))
+        return cKDTree(points, *args, **kwargs)
+
+    monkeypatch.setattr(detector, "cKDTree", counted)
+    found = detect(noisy, Parameters())
+    assert builds == []
+    detect(exact, Parameters())
+    assert builds == [len(exact)]  # ties: the tree orders them
+    from core.detect import neighbourhoods
+    monkeypatch.setattr(neighbourhoods, "grid_rows", lambda *args, **kwargs: None)
+    assert np.array_equal(detect(noisy, Parameters()).is_feature, found.is_feature)
+    assert builds == [len(exact), len(noisy)]  # this time the tree answered

@@ -111,14 +111,27 @@ def cell_size(reach: float, measured_at: int, width: int) -> float:
     return CELL_PER_REACH * reach * np.sqrt(width / max(measured_at, 1))
 
 
+def first_size(points: np.ndarray) -> float:
+    """A cell side before any neighbour is known: the side of a cube that
+    holds one point of the bounding box, each extent at least a thousandth
+    of the largest (a flat sheet). A surface fills its box more thinly than
+    that, so at 1M points the side is about 4 spacings, and at 10k about 2:
+    of the size the 21 nearest need, within a reach of two."""
+    extent = points.max(axis=0) - points.min(axis=0)
+    extent = np.maximum(extent, 1e-3 * extent.max())
+    return float((np.prod(extent) / max(len(points), 1)) ** (1.0 / 3.0))
+
+
 def grid_rows(points: np.ndarray, width: int, size: float,
               rest: Callable[[np.ndarray], np.ndarray],
               tick: Optional[Callable[[float], None]] = None, workers: Optional[int] = None,
-              dtype=np.int64, itself: bool = True) -> Optional[np.ndarray]:
+              dtype=np.int64, itself: bool = True,
+              which: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
     """(N, width) each point's ``width`` nearest, itself first, nearest first,
     as cKDTree(points).query(points, k=width) gives them; without
     ``itself``, (N, width - 1) the same less the first column (the point
-    itself). None where the grid does not apply: no compiled kernels, or
+    itself); with ``which`` (M,), the rows of those points alone (M, ...).
+    None where the grid does not apply: no compiled kernels, or
     :meth:`CellGrid.build` says no. ``rest(rows)`` gives the rows of the
     points ``rows`` that the cells cannot certify, in the same form, from
     the kd-tree; it is called only if there are some."""
@@ -130,22 +143,27 @@ def grid_rows(points: np.ndarray, width: int, size: float,
     if grid is None:
         return None
     skip = 0 if itself else 1
-    out = np.empty((n, width - skip), dtype=dtype)
-    failed = np.zeros(n, dtype=bool)
+    asked = len(points) if which is None else len(which)
+    out = np.empty((asked, width - skip), dtype=dtype)
+    failed = np.zeros(asked, dtype=bool)
     ring_x, ring_y = _rings(MOST_REACH)
     most = MOST_CANDIDATES_PER_ROW * (width + 1)
 
     def scan(start):
         if tick is not None:
-            tick(start / n)
-        # In the cells' order: each block is one compact region.
-        rows = grid.order[start:start + BLOCK]
+            tick(start / asked)
+        if which is None:
+            # In the cells' order: each block is one compact region.
+            rows = at = grid.order[start:start + BLOCK]
+        else:
+            rows = np.ascontiguousarray(which[start:start + BLOCK], dtype=np.int64)
+            at = np.arange(start, start + len(rows))
         compiled.grid_nearest(grid.cells, grid.order, grid.cell_z, grid.cell_start,
                               grid.column_start, grid.low, grid.size, grid.dims, ring_x, ring_y,
-                              grid.points, rows, width, skip, most, out, failed)
+                              grid.points, rows, at, width, skip, most, out, failed)
 
-    for_each_block(scan, range(0, n, BLOCK), workers)
+    for_each_block(scan, range(0, asked, BLOCK), workers)
     left = np.flatnonzero(failed)
     if left.size:
-        out[left] = rest(left)
+        out[left] = rest(left if which is None else which[left])
     return out

@@ -271,14 +271,16 @@ def detect(points, params: Parameters = Parameters(),
         return _no_features(len(given), params, time.perf_counter() - t0)
     check_fits(n, params.k)
     frame = normalised_frame(p)
-    tree = prog.call(cKDTree, frame)
+    # Built only if a query needs it: on a cloud that is not exact the cells
+    # answer them all (core/detect/cell_grid.py).
+    tree = LazyTree(frame, lambda points: prog.call(cKDTree, points))
     nominal = params.levels()
     fold_k = min(params.fold_k, n - 1)
     # The exactness test and the first noise floor need the sample's rows
     # only: they decide, before the cloud's query, whether the fold test
     # will run, and then one query of its wider rows serves both.
     sample = noise_sample(n)
-    probe = neighbours_of(frame, sample, params.k, tree, workers=workers)
+    probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True)
     exact = exact_share(frame, probe, params.k, params.min_triangle_sine,
                         np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
                         sample_rows=True) >= params.exact_line_share

@@ -57,7 +57,7 @@ from scipy.spatial import cKDTree
 
 from ..threads import for_each_block
 from . import kernels
-from .neighbourhoods import tree_order
+from .neighbourhoods import as_tree, tree_order
 
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
@@ -113,6 +113,8 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
 
     # The blocks follow the tree's order of the points where it holds them:
     # each block is then one compact region.
+    if rows is None:
+        tree = as_tree(tree)  # its queries follow; its order serves the blocks
     order = tree_order(tree, points)
     if order is None:
         order = np.arange(n)

@@ -111,7 +111,7 @@ def _try_each(k) -> None:
     for dtype in (np.int64, np.int32):  # the kNN rows and the fold test's wider rows
         k.grid_nearest(points, everyone, one, np.array([0, 4], dtype=np.int64),
                        np.array([0, 1], dtype=np.int64), np.zeros(3), 2.0,
-                       np.ones(3, dtype=np.int64), rings, rings, points, everyone, 2, 1, 100,
+                       np.ones(3, dtype=np.int64), rings, rings, points, everyone, everyone, 2, 1, 100,
                        np.empty((4, 1), dtype=dtype), np.empty(4, dtype=bool))
     labels = np.zeros((1, 3), dtype=np.int64)
     pairs = np.array([0, 0, 1], dtype=np.int64), np.array([1, 2, 2], dtype=np.int64)

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..threads import worker_count
-from .cell_grid import cell_size, grid_rows
+from .cell_grid import cell_size, first_size, grid_rows
 
 
 def normalised_frame(points: np.ndarray) -> np.ndarray:
@@ -84,7 +84,10 @@ def _drop_self(idx: np.ndarray, rows: np.ndarray) -> np.ndarray:
 def tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
     """The tree's own order of its points when ``query`` is the very array
     the tree holds (the detector's case: cKDTree keeps a float64 C-ordered
-    array as it is), else None (the given order)."""
+    array as it is), else None (the given order). A LazyTree not yet built
+    is not built for this: the given order then."""
+    if isinstance(tree, LazyTree) and not tree.built:
+        return None
     if query is tree.data:
         return tree.indices
     return None
@@ -93,7 +96,7 @@ def tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
 class LazyTree:
     """The kd-tree of ``points``, built by ``build(points)`` on first use.
 
-    After a projection onto the local planes the cells (core/detect/cell_grid.py)
+    On a cloud that is not exact the cells (core/detect/cell_grid.py)
     usually answer every query, and the tree is then never built. ``build``
     is the detector's polling call (Progress.call), so that a cancel is
     heard while a large tree is built.
@@ -102,11 +105,26 @@ class LazyTree:
     def __init__(self, points: np.ndarray, build: Callable = cKDTree):
         self._points, self._build, self._tree = points, build, None
 
-    def __getattr__(self, name):
-        # Only for what the instance lacks: the tree's own attributes.
+    @property
+    def built(self) -> bool:
+        return self._tree is not None
+
+    @property
+    def tree(self) -> cKDTree:
+        """The tree itself, built now if it was not."""
         if self._tree is None:
             self._tree = self._build(self._points)
-        return getattr(self._tree, name)
+        return self._tree
+
+    def __getattr__(self, name):
+        # Only for what the instance lacks: the tree's own attributes.
+        return getattr(self.tree, name)
+
+
+def as_tree(tree) -> cKDTree:
+    """The kd-tree itself, a LazyTree's built now: before a whole cloud's
+    query, so that tree_order sees it."""
+    return tree.tree if isinstance(tree, LazyTree) else tree
 
 
 def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
@@ -134,17 +152,28 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
                          workers, itself=False)
         if near is not None:
             return near
+    tree = as_tree(tree)
     return _chunked_query(tree, points, k + 1, k + 1, tick, finish=_drop_self, out_width=k,
                           workers=workers, order=tree_order(tree, points))
 
 
 def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
-                  workers: Optional[int] = None) -> np.ndarray:
+                  workers: Optional[int] = None, cells: bool = False) -> np.ndarray:
     """(M, k) the rows of :func:`nearest_neighbours` for the points ``which``
     (M,) alone, from one query: the same rows, since a point's neighbours do
-    not depend on the points queried with it. For a sample (core/detect/noise.py)."""
-    _, idx = tree.query(points[which], k=k + 1, workers=worker_count(workers))
-    return _drop_self(np.asarray(idx).reshape(len(which), k + 1), which)
+    not depend on the points queried with it. For a sample (core/detect/noise.py).
+    cells: from cells sized by the bounding box (cell_grid.first_size), the
+    tree asked only for the rows they cannot certify."""
+    def from_tree(rows):
+        _, idx = tree.query(points[rows], k=k + 1, workers=worker_count(workers))
+        return _drop_self(np.asarray(idx).reshape(len(rows), k + 1), rows)
+
+    if cells:
+        near = grid_rows(points, k + 1, first_size(points), from_tree, workers=workers,
+                         itself=False, which=which)
+        if near is not None:
+            return near
+    return from_tree(which)
 
 
 def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
@@ -173,6 +202,7 @@ def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
                 near[rows] = _drop_self(wider[rows, :k + 1].astype(np.int64), rows)
             return near, wider
     near = np.empty((len(points), k), dtype=np.int64)
+    tree = as_tree(tree)
 
     def keep_nearest(idx, rows):
         # Each chunk's narrow rows while it is at hand, not in a second pass.
@@ -196,6 +226,7 @@ def strided_neighbours(tree: cKDTree, query: np.ndarray, query_index: np.ndarray
     normals that much less (see core/detect/noise.py). stride 1 is the plain kNN.
     """
     ranks = [1 + stride * j for j in range(1, k + 1)]      # rank 1 is the point itself
+    tree = as_tree(tree)
     idx = _chunked_query(tree, query, ranks, k, tick, workers=workers,
                          order=tree_order(tree, query))
     # With duplicates the point itself can sit at a later rank; any later

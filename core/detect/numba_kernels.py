@@ -635,11 +635,11 @@ def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
 
 @njit
 def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims, ring_x,
-                 ring_y, points, rows, width, skip, most, out, failed):
-    """For each point q = rows[r] of ``points`` (N, 3): out[q] (width - skip,)
+                 ring_y, points, rows, at, width, skip, most, out, failed):
+    """For each point q = rows[r] of ``points`` (N, 3): out[at[r]] (width - skip,)
     its ``width`` nearest points, itself first, nearest first, as the
     kd-tree's query gives them, less the first ``skip`` (1: the point
-    itself); failed[q] where the cells cannot certify that
+    itself); failed[at[r]] where the cells cannot certify that
     (core/detect/cell_grid.py): the caller asks the kd-tree for those rows.
 
     cells (N, 3): the points sorted by cell, order (N,) the index in
@@ -725,7 +725,7 @@ def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims
                 if best_d[t] - best_d[t - 1] <= 1e-12 * best_d[t]:
                     certified = False
                     break
-        failed[q] = not certified
+        failed[at[r]] = not certified
         if certified:
             for t in range(skip, width):
-                out[q, t - skip] = order[best_j[t]]
+                out[at[r], t - skip] = order[best_j[t]]
