@@ -103,7 +103,7 @@ def test_shapes_that_a_uniform_grid_handles_worst():
     assert left[0] == left[1] == 0 and left[2] > 1000  # the cluster's rows
     # Points spread thinly over a large box: the column table would not fit.
     far = np.r_[rng.random((100, 3)), [[1e6, 1e6, 0.0]]]
-    assert cell_grid.CellGrid.build(far, 1e-3) is None
+    assert cell_grid.CellGrid.build(far, 1e-3, kernels.load()) is None
     assert cell_grid.grid_rows(far[:10], 21, 1.0, rest) is None  # fewer points than a row
 
 
@@ -127,7 +127,7 @@ def test_the_detectors_queries_from_cells_equal_the_trees(monkeypatch):
     assert built == []
     # Cells this small leave rows to the tree, which is then built once.
     monkeypatch.setattr(cell_grid, "CELL_PER_REACH", 0.15)
-    assert cell_grid.CellGrid.build(p, cell_grid.cell_size(reach[1], reach[0], 21)) is not None
+    assert cell_grid.CellGrid.build(p, cell_grid.cell_size(reach[1], reach[0], 21), kernels.load()) is not None
     assert np.array_equal(nearest_neighbours(p, 20, lazy, reach=reach), plain_near)
     assert built == [1] and lazy.n == len(p)
     monkeypatch.setenv(kernels.ENV, "numpy")

@@ -61,22 +61,32 @@ class CellGrid:
     dims: np.ndarray
 
     @classmethod
-    def build(cls, points: np.ndarray, size: float) -> Optional["CellGrid"]:
-        """The grid of ``points`` (N, 3), or None where it does not pay: a
-        size that is not a positive number, or a column table above 4N
-        entries (a cloud spread thinly over a large box)."""
+    def build(cls, points: np.ndarray, size: Optional[float], compiled) -> Optional["CellGrid"]:
+        """The grid of ``points`` (N, 3) with cells of side ``size`` (None: sized
+        by :func:`first_size`), or None where it does not pay: a size that is
+        not a positive number, or a column table above 4N entries (a cloud
+        spread thinly over a large box). compiled: the kernels."""
         n = len(points)
-        if not (np.isfinite(size) and size > 0) or n == 0:
+        if n == 0:
             return None
-        extent = points.max(axis=0) - points.min(axis=0)
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        low, high = np.empty(3), np.empty(3)
+        compiled.bounds(points, low, high)
+        extent = high - low
+        if size is None:
+            size = first_size(extent, n)
+        if not (np.isfinite(size) and size > 0):
+            return None
         axes = np.argsort(extent, kind="stable")
-        p = np.ascontiguousarray(points[:, axes], dtype=np.float64)
-        low = p.min(axis=0)
         dims = np.floor(extent[axes] / size).astype(np.int64) + 1
         if dims[0] * dims[1] > max(4 * n, 1 << 16) or float(np.prod(dims.astype(float))) > 2.0 ** 62:
             return None
-        cell = np.minimum(np.floor((p - low) / size).astype(np.int64), dims - 1)
-        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        p = np.empty_like(points)
+        key = np.empty(n, dtype=np.int64)
+        low = np.ascontiguousarray(low[axes])
+        compiled.cell_keys(points, axes.astype(np.int64), low, float(size), dims, p, key)
+        # Stable: numpy's radix sort, fast on keys that are nearly in order
+        # already (a cloud stored face by face).
         order = np.argsort(key, kind="stable")
         sorted_key = key[order]
         start = np.flatnonzero(sorted_key[1:] != sorted_key[:-1]) + 1
@@ -111,18 +121,18 @@ def cell_size(reach: float, measured_at: int, width: int) -> float:
     return CELL_PER_REACH * reach * np.sqrt(width / max(measured_at, 1))
 
 
-def first_size(points: np.ndarray) -> float:
-    """A cell side before any neighbour is known: the side of a cube that
-    holds one point of the bounding box, each extent at least a thousandth
-    of the largest (a flat sheet). A surface fills its box more thinly than
-    that, so at 1M points the side is about 4 spacings, and at 10k about 2:
-    of the size the 21 nearest need, within a reach of two."""
-    extent = points.max(axis=0) - points.min(axis=0)
+def first_size(extent: np.ndarray, n: int) -> float:
+    """A cell side before any neighbour is known, for n points whose
+    bounding box has the sides ``extent`` (3,): the side of a cube that
+    holds one point of the box, each side at least a thousandth of the
+    largest (a flat sheet). A surface fills its box more thinly than that,
+    so at 1M points the side is about 4 spacings, and at 10k about 2: of the
+    size the 21 nearest need, within a reach of two."""
     extent = np.maximum(extent, 1e-3 * extent.max())
-    return float((np.prod(extent) / max(len(points), 1)) ** (1.0 / 3.0))
+    return float((np.prod(extent) / max(n, 1)) ** (1.0 / 3.0))
 
 
-def grid_rows(points: np.ndarray, width: int, size: float,
+def grid_rows(points: np.ndarray, width: int, size: Optional[float],
               rest: Callable[[np.ndarray], np.ndarray],
               tick: Optional[Callable[[float], None]] = None, workers: Optional[int] = None,
               dtype=np.int64, itself: bool = True,
@@ -131,6 +141,7 @@ def grid_rows(points: np.ndarray, width: int, size: float,
     as cKDTree(points).query(points, k=width) gives them; without
     ``itself``, (N, width - 1) the same less the first column (the point
     itself); with ``which`` (M,), the rows of those points alone (M, ...).
+    size: the cells' side (:func:`cell_size`; None: :func:`first_size`).
     None where the grid does not apply: no compiled kernels, or
     :meth:`CellGrid.build` says no. ``rest(rows)`` gives the rows of the
     points ``rows`` that the cells cannot certify, in the same form, from
@@ -139,7 +150,7 @@ def grid_rows(points: np.ndarray, width: int, size: float,
     n = len(points)
     if compiled is None or n < width + 1:
         return None
-    grid = CellGrid.build(points, size)
+    grid = CellGrid.build(points, size, compiled)
     if grid is None:
         return None
     skip = 0 if itself else 1

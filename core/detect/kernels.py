@@ -113,6 +113,9 @@ def _try_each(k) -> None:
                        np.array([0, 1], dtype=np.int64), np.zeros(3), 2.0,
                        np.ones(3, dtype=np.int64), rings, rings, points, everyone, everyone, 2, 1, 100,
                        np.empty((4, 1), dtype=dtype), np.empty(4, dtype=bool))
+    k.bounds(points, np.empty(3), np.empty(3))
+    k.cell_keys(points, np.arange(3), np.zeros(3), 2.0, np.ones(3, dtype=np.int64),
+                np.empty((4, 3)), np.empty(4, dtype=np.int64))
     labels = np.zeros((1, 3), dtype=np.int64)
     pairs = np.array([0, 0, 1], dtype=np.int64), np.array([1, 2, 2], dtype=np.int64)
     k.analyse_points(points, np.ones(4), nbr, centres, lines, np.ones((1, 3), dtype=bool), labels,

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..threads import worker_count
-from .cell_grid import cell_size, first_size, grid_rows
+from .cell_grid import cell_size, grid_rows
 
 
 def normalised_frame(points: np.ndarray) -> np.ndarray:
@@ -169,8 +169,8 @@ def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
         return _drop_self(np.asarray(idx).reshape(len(rows), k + 1), rows)
 
     if cells:
-        near = grid_rows(points, k + 1, first_size(points), from_tree, workers=workers,
-                         itself=False, which=which)
+        near = grid_rows(points, k + 1, None, from_tree, workers=workers, itself=False,
+                         which=which)
         if near is not None:
             return near
     return from_tree(which)

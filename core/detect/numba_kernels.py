@@ -729,3 +729,36 @@ def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims
         if certified:
             for t in range(skip, width):
                 out[at[r], t - skip] = order[best_j[t]]
+
+
+@njit
+def bounds(points, low, high):
+    """low, high (3,): the smallest and largest coordinates of points (N, 3),
+    in one pass (numpy's reductions down the columns of an (N, 3) array
+    take ten times as long)."""
+    for d in range(3):
+        low[d] = np.inf
+        high[d] = -np.inf
+    for a in range(points.shape[0]):
+        for d in range(3):
+            v = points[a, d]
+            if v < low[d]:
+                low[d] = v
+            if v > high[d]:
+                high[d] = v
+
+
+@njit
+def cell_keys(points, axes, low, size, dims, moved, key):
+    """moved (N, 3): points (N, 3) with their axes in the order ``axes``;
+    key (N,): the index of each one's cell (side ``size`` from the corner
+    ``low``, already in that order; ``dims`` cells per axis), x slowest and
+    z fastest, so that a column of cells is one run of keys."""
+    for a in range(points.shape[0]):
+        k = 0
+        for d in range(3):
+            v = points[a, axes[d]]
+            moved[a, d] = v
+            c = min(int(math.floor((v - low[d]) / size)), dims[d] - 1)
+            k = k * dims[d] + c
+        key[a] = k
