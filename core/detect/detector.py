@@ -280,7 +280,8 @@ def detect(points, params: Parameters = Parameters(),
     # only: they decide, before the cloud's query, whether the fold test
     # will run, and then one query of its wider rows serves both.
     sample = noise_sample(n)
-    probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True)
+    probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True,
+                          tick=prog.tick)
     exact = exact_share(frame, probe, params.k, params.min_triangle_sine,
                         np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
                         sample_rows=True) >= params.exact_line_share

@@ -158,18 +158,20 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
 
 
 def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
-                  workers: Optional[int] = None, cells: bool = False) -> np.ndarray:
+                  workers: Optional[int] = None, cells: bool = False,
+                  tick: Optional[Callable[[float], None]] = None) -> np.ndarray:
     """(M, k) the rows of :func:`nearest_neighbours` for the points ``which``
     (M,) alone, from one query: the same rows, since a point's neighbours do
     not depend on the points queried with it. For a sample (core/detect/noise.py).
     cells: from cells sized by the bounding box (cell_grid.first_size), the
-    tree asked only for the rows they cannot certify."""
+    tree asked only for the rows they cannot certify. tick: called while
+    the kernels load (a process's first query waits for them)."""
     def from_tree(rows):
         _, idx = tree.query(points[rows], k=k + 1, workers=worker_count(workers))
         return _drop_self(np.asarray(idx).reshape(len(rows), k + 1), rows)
 
     if cells:
-        near = grid_rows(points, k + 1, None, from_tree, workers=workers, itself=False,
+        near = grid_rows(points, k + 1, None, from_tree, tick, workers, itself=False,
                          which=which)
         if near is not None:
             return near
