@@ -140,7 +140,7 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
     the same rows, with the tree asked only for those the cells cannot
     certify.
     """
-    tree = cKDTree(points) if tree is None else tree
+    tree = LazyTree(points) if tree is None else tree
 
     def from_tree(rows):
         return _chunked_query(tree, points[rows], k + 1, k + 1, tick,
