@@ -127,6 +127,16 @@ def as_tree(tree) -> cKDTree:
     return tree.tree if isinstance(tree, LazyTree) else tree
 
 
+def _rows_of(tree, points: np.ndarray, rows: np.ndarray, k: int,
+             tick: Optional[Callable[[float], None]], workers: Optional[int]) -> np.ndarray:
+    """(M, k) the tree's k nearest other points of the points ``rows`` (M,),
+    nearest first, the point itself dropped as :func:`_drop_self` does: the
+    rows the cells leave, and the noise sample's rows."""
+    return _chunked_query(tree, points[rows], k + 1, k + 1, tick,
+                          finish=lambda idx, at: _drop_self(idx, rows[at]), out_width=k,
+                          workers=workers)
+
+
 def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
                        tick: Optional[Callable[[float], None]] = None,
                        workers: Optional[int] = None,
@@ -143,9 +153,7 @@ def nearest_neighbours(points: np.ndarray, k: int, tree: cKDTree | None = None,
     tree = LazyTree(points) if tree is None else tree
 
     def from_tree(rows):
-        return _chunked_query(tree, points[rows], k + 1, k + 1, tick,
-                              finish=lambda idx, at: _drop_self(idx, rows[at]), out_width=k,
-                              workers=workers)
+        return _rows_of(tree, points, rows, k, tick, workers)
 
     if reach is not None:
         near = grid_rows(points, k + 1, cell_size(reach[1], reach[0], k + 1), from_tree, tick,
@@ -167,8 +175,7 @@ def neighbours_of(points: np.ndarray, which: np.ndarray, k: int, tree: cKDTree,
     tree asked only for the rows they cannot certify. tick: called while
     the kernels load (a process's first query waits for them)."""
     def from_tree(rows):
-        _, idx = tree.query(points[rows], k=k + 1, workers=worker_count(workers))
-        return _drop_self(np.asarray(idx).reshape(len(rows), k + 1), rows)
+        return _rows_of(tree, points, rows, k, tick, workers)
 
     if cells:
         near = grid_rows(points, k + 1, None, from_tree, tick, workers, itself=False,
