@@ -69,12 +69,20 @@ def _principal_axis(lines, labels, valid, label, out):
 
 
 @njit
-def _face_planes(offsets, votes, faces, member, normal, offset, usable):
+def _face_planes(offsets, votes, faces, member, normal, offset, usable, every=True):
     """analysis.face_planes for one point: member (k, m) the faces'
     neighbours (2 votes or more), normal (m, 3) and offset (m,) the planes
-    n·x = offset through them, usable (m,) faces with three neighbours."""
+    n·x = offset through them, usable (m,) faces with three neighbours.
+    Without ``every``, the planes of columns that are no face are not
+    fitted (their normal and offset are left as they were): nothing reads
+    them then, and each fit is a LAPACK call."""
     k, m = votes.shape
     for c in range(m):
+        if not (every or faces[c]):
+            for a in range(k):
+                member[a, c] = False
+            usable[c] = False
+            continue
         count = 0.0
         cx = cy = cz = 0.0
         for a in range(k):
@@ -224,11 +232,12 @@ def _dihedral(offsets, normals, faces, votes):
 
 @njit
 def _tested_faces(offsets, votes, faces, normals, h, max_mix, max_edge_distance, member,
-                  plane_normal, plane_offset, usable, one_sided):
+                  plane_normal, plane_offset, usable, one_sided, every=True):
     """classify._face_tests for one point: one_sided (m,) the faces left by
     the one-sided test; returns whether p lies within max_edge_distance·h of
-    the line where two of them meet (the planes fitted first, from faces)."""
-    _face_planes(offsets, votes, faces, member, plane_normal, plane_offset, usable)
+    the line where two of them meet (the planes fitted first, from faces;
+    ``every`` as _face_planes takes it)."""
+    _face_planes(offsets, votes, faces, member, plane_normal, plane_offset, usable, every)
     _one_sided(offsets, votes, normals, faces, max_mix, one_sided)
     for c in range(faces.shape[0]):
         usable[c] = usable[c] and one_sided[c]
@@ -345,9 +354,13 @@ def analyse_points(points, spacing, nbr, centres, lines, valid, labels, sigma, I
                 above += off
             faces2[0] = usable1[0] and k - above >= 3
             faces2[1] = usable1[0] and above >= 3
-            _face_planes(offsets, two, faces2, member2, normal2, offset2, usable2)
+            # Each of these faces has its three neighbours, so its plane is
+            # usable, and _tested_faces fits it: a fit here as well would be
+            # the same fit twice.
+            usable2[0], usable2[1] = faces2[0], faces2[1]
             hit = _tested_faces(offsets, two, usable2, normal2, h, max_face_mix,
-                                max_edge_distance, member2, normal2, offset2, usable2, sided2)
+                                max_edge_distance, member2, normal2, offset2, usable2, sided2,
+                                with_separations)
             if with_separations:
                 separations[b, 0] = _line_angle(normal2[0], normal2[1])
             if not (hit and sided2[0] and sided2[1]):
@@ -376,7 +389,10 @@ def analyse_points(points, spacing, nbr, centres, lines, valid, labels, sigma, I
             for a in range(k):
                 carried += votes[a, c] >= 2
             faces[c] = top_ok[c] and carried >= 3
-            _principal_axis(lines[b], labels[b], valid[b], top[c], normals[c])
+            # A column that is no face needs its direction only for the
+            # separations: every later test reads faces' directions alone.
+            if faces[c] or with_separations:
+                _principal_axis(lines[b], labels[b], valid[b], top[c], normals[c])
         if with_separations:
             col = 0
             for q in range(1, m):
@@ -384,7 +400,8 @@ def analyse_points(points, spacing, nbr, centres, lines, valid, labels, sigma, I
                     separations[b, col] = _line_angle(normals[p], normals[q])
                     col += 1
         hit = _tested_faces(offsets, votes, faces, normals, h, max_face_mix, max_edge_distance,
-                            member, plane_normal, plane_offset, usable, one_sided)
+                            member, plane_normal, plane_offset, usable, one_sided,
+                            with_separations)
         n_faces = count
         for c in range(m):
             n_faces -= top_ok[c] and not one_sided[c]

@@ -298,11 +298,16 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
         if prev >= 0:
             best = D[a, prev]
             nearest = prev
+        # Selects, not branches: which c is nearer is data, and a
+        # mispredicted branch per candidate cost more than the scan itself
+        # (D[a, a] is inf, so a is never chosen).
+        row = D[a]
         for j in range(left):
             c = alive[j]
-            if c != a and D[a, c] < best:
-                best = D[a, c]
-                nearest = c
+            v = row[c]
+            better = v < best
+            best = v if better else best
+            nearest = c if better else nearest
         if nearest < 0:
             break
         if nearest != prev:
@@ -314,23 +319,25 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
             w = 0
             for j in range(left):
                 c = alive[j]
-                if c != a and c != prev:
-                    alive[w] = c
-                    w += 1
+                alive[w] = c
+                w += (c != a) & (c != prev)
             left = w
             continue
         x, y = (a, prev) if a < prev else (prev, a)
         wx, wy = weight[x], weight[y]
         w = 0
+        rx, ry = D[x], D[y]
+        total = wx + wy
         for j in range(left):
             c = alive[j]
-            if c != x and c != y:
-                d = (wx * D[x, c] + wy * D[y, c]) / (wx + wy)
-                D[x, c] = d
-                D[c, x] = d
-            if c != y:
-                alive[w] = c
-                w += 1
+            # At c = x and c = y the sum meets D's inf diagonal and gives
+            # inf: D[x, x] stays inf, and y leaves. x < y, so D[y, x] is
+            # read before it is overwritten.
+            d = (wx * rx[c] + wy * ry[c]) / total
+            rx[c] = d
+            D[c, x] = d
+            alive[w] = c
+            w += c != y
         left = w
         weight[x] = wx + wy
         root[y] = x
