@@ -37,27 +37,28 @@ def _lines(points, centre, nbr, k, min_sine, lines, valid):
         oz[a] = points[q, 2] - pz
         la[a] = math.sqrt(ox[a] * ox[a] + oy[a] * oy[a] + oz[a] * oz[a])
     lo = max(min_sine, 1e-12)
-    t = 0
+    start = 0
     for i in range(k):
+        xi, yi, zi, li = ox[i], oy[i], oz[i], la[i]
+        # No branch in the row: each value is computed and then selected,
+        # so that the loop compiles to vector instructions (the same
+        # operations on the same operands, so the same bits; a fifth of the
+        # flatness kernel's time).
         for j in range(i + 1, k):
-            nx = oy[i] * oz[j] - oz[i] * oy[j]
-            ny = oz[i] * ox[j] - ox[i] * oz[j]
-            nz = ox[i] * oy[j] - oy[i] * ox[j]
+            t = start + j - i - 1
+            nx = yi * oz[j] - zi * oy[j]
+            ny = zi * ox[j] - xi * oz[j]
+            nz = xi * oy[j] - yi * ox[j]
             length = math.sqrt(nx * nx + ny * ny + nz * nz)
-            scale = la[i] * la[j]
-            sine = length / scale if scale > 0 else 0.0
-            ok = sine >= lo
+            scale = li * la[j]
+            sine = length / (scale if scale > 0 else 1.0)
+            ok = (sine if scale > 0 else 0.0) >= lo
             valid[t] = ok
-            if ok:
-                inv = 1.0 / length if length > 0 else 1.0
-                lines[t, 0] = nx * inv
-                lines[t, 1] = ny * inv
-                lines[t, 2] = nz * inv
-            else:
-                lines[t, 0] = 0.0
-                lines[t, 1] = 0.0
-                lines[t, 2] = 0.0
-            t += 1
+            inv = 1.0 / (length if length > 0 else 1.0)
+            lines[t, 0] = nx * inv if ok else 0.0
+            lines[t, 1] = ny * inv if ok else 0.0
+            lines[t, 2] = nz * inv if ok else 0.0
+        start += k - i - 1
 
 
 @njit
@@ -375,18 +376,27 @@ def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start
         rx, ry, rz, rc = lx[s + 1:], ly[s + 1:], lz[s + 1:], cos[s + 1:]
         for j in range(rc.shape[0]):
             rc[j] = abs(x * rx[j] + y * ry[j] + z * rz[j])
+        # The row's edges first, by selects (whether a pair is within σ is
+        # data, and a mispredicted branch per pair cost more than the pair),
+        # then the unions along them alone.
+        row = valid[b]
+        ends = fill  # work space here: fill is set afresh below
+        e = 0
         for t in range(s + 1, n):
-            if not valid[b, t]:
-                continue
-            c = cos[t]
-            if c >= limit:
-                rs, rt = _find(parent, s), _find(parent, t)
-                if rs != rt:
-                    if rs < rt:
-                        parent[rt] = rs
-                    else:
-                        parent[rs] = rt
-                edges[s] += 1
+            ends[e] = t
+            e += (cos[t] >= limit) & row[t]
+        edges[s] = e
+        rs = _find(parent, s)
+        for q in range(e):
+            rt = _find(parent, ends[q])
+            if rs != rt:
+                # The smaller index is the root, as before: a component's
+                # root is its smallest line either way.
+                if rs < rt:
+                    parent[rt] = rs
+                else:
+                    parent[rs] = rt
+                    rs = rt
     for t in range(n):
         if valid[b, t]:
             comp_of[t] = _find(parent, t)
