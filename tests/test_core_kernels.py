@@ -36,6 +36,31 @@ def test_the_dev_environment_runs_the_compiled_kernels(monkeypatch):
     assert kernels.load() is None and kernels.backend() == "numpy"
 
 
+@pytest.mark.parametrize("k", [20, 8, 3])
+def test_the_kernels_gauss_map_lines_equal_the_numpy_lines_exactly(k):
+    # Every later stage starts from these lines, so the two paths can only
+    # agree if they agree here to the last bit: noisy, flat and rounded
+    # (many equal and collinear offsets) neighbourhoods, and a repeated
+    # point (a zero offset, so no valid line through it).
+    rng = np.random.default_rng(5)
+    noisy = _noisy_hole(noise=0.8)
+    flat = rng.random((3000, 3)) * [1.0, 1.0, 1e-3]
+    rounded = np.round(rng.random((3000, 3)) * 8) / 8
+    for points in (noisy, flat, rounded):
+        nbr = nearest_neighbours(points, 20)
+        which = np.arange(0, len(points), 13)
+        rows = np.ascontiguousarray(nbr[which, :k])
+        rows[::5, 1] = which[::5]
+        lines, valid = triangle_lines(points, which, rows, k, 0.17)
+        n = k * (k - 1) // 2
+        got_lines, got_valid = np.empty((n, 3)), np.empty(n, dtype=bool)
+        for row, centre in enumerate(which):
+            kernels.load()._lines(points, centre, rows[row], k, 0.17, got_lines, got_valid)
+            assert (got_valid == valid[row]).all()
+            assert (got_lines == lines[row]).all()
+    assert not valid[::5].all()
+
+
 @pytest.mark.parametrize("k", [20, 12, 8])
 def test_deviation_equals_the_numpy_line_deviation(k):
     points = _noisy_hole()

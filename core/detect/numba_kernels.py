@@ -42,8 +42,8 @@ def _lines(points, centre, nbr, k, min_sine, lines, valid):
         xi, yi, zi, li = ox[i], oy[i], oz[i], la[i]
         # No branch in the row: each value is computed and then selected,
         # so that the loop compiles to vector instructions (the same
-        # operations on the same operands, so the same bits; a fifth of the
-        # flatness kernel's time).
+        # operations on the same operands, so the same bits; a quarter of
+        # the flatness kernel's time).
         for j in range(i + 1, k):
             t = start + j - i - 1
             nx = yi * oz[j] - zi * oy[j]
