@@ -54,8 +54,9 @@ def test_the_kernels_gauss_map_lines_equal_the_numpy_lines_exactly(k):
         lines, valid = triangle_lines(points, which, rows, k, 0.17)
         n = k * (k - 1) // 2
         got_lines, got_valid = np.empty((n, 3)), np.empty(n, dtype=bool)
+        compiled_lines = kernels.load()._lines
         for row, centre in enumerate(which):
-            kernels.load()._lines(points, centre, rows[row], k, 0.17, got_lines, got_valid)
+            compiled_lines(points, centre, rows[row], k, 0.17, got_lines, got_valid)
             assert (got_valid == valid[row]).all()
             assert (got_lines == lines[row]).all()
     assert not valid[::5].all()

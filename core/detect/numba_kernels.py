@@ -340,7 +340,7 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
             alive[w] = c
             w += c != y
         left = w
-        weight[x] = wx + wy
+        weight[x] = total
         root[y] = x
         merged[count, 0] = x
         merged[count, 1] = y
