@@ -11,9 +11,12 @@ so the cache goes there (core/detect/kernels.py, ``SHARP_FEATURES_KERNEL_CACHE``
 
 With an interface, the kernels are loaded on a thread at register, so that
 the compile of a first session (or the cache read of a later one) is done
-before the first click rather than in it. Not a daemon thread: quitting
-Blender during a first compile waits for it (some seconds, once), since an
-interpreter torn down under a running compile can crash. Under
+before the first click rather than in it. A first compile runs in a child
+Python (core/detect/kernels.py), since numba's compiler would hold
+Blender's GIL, and with it the interface, for seconds at a time; the
+thread only waits for it, then reads the cache. Not a daemon thread:
+quitting Blender during a first compile waits for it (some seconds, once),
+since an interpreter torn down under a running cache read can crash. Under
 ``--background`` nothing is started: a batch job loads them at its first
 detection, and a script that never detects does not wait for a compile.
 """

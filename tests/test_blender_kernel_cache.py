@@ -5,7 +5,9 @@ session (operators/kernel_cache.py); and the thread preference
 
 Two fresh bpy processes share one temporary user folder: the first installs
 the zip, makes the installed extension read-only and detects, which
-compiles the kernels; the second detects again and must find them cached.
+compiles the kernels (in a child Python, core/detect/kernels.py, so that
+this process compiles none); the second detects again and must find them
+cached.
 Run as root, the read-only mode stops no write; the test then still shows
 that nothing is written into the extension's folder.
 """
@@ -49,7 +51,14 @@ COMMON = textwrap.dedent('''
         status = bpy.ops.object.detect_sharp_features()
         seconds = time.perf_counter() - t0
         kernels = sys.modules[package + ".core.detect.kernels"]
+        compiled = kernels.load()
+        # Kernels compiled in this process (numba's own count): the first
+        # session's compile is to run in a child Python instead.
+        misses = 0 if compiled is None else sum(
+            sum(getattr(compiled, name).stats.cache_misses.values()) for name in dir(compiled)
+            if hasattr(getattr(compiled, name), "stats"))
         return {"status": sorted(status), "seconds": seconds, "backend": kernels.backend(),
+                "compiled_here": misses,
                 "features": sum(d.value for d in obj.data.attributes["sharp_feature"].data)}
 ''')
 
@@ -113,11 +122,14 @@ def test_kernels_compile_once_into_the_user_folder_with_a_read_only_extension(ex
         assert first["cache"] and first["cache"].startswith(first["user"] + os.sep)
         assert first["unchanged"], "nothing is written into the extension's own folder"
         assert any(name.endswith(".nbi") for name in first["cached"]), first["cached"]
+        assert any(name.endswith(".warm") for name in first["cached"]), first["cached"]
+        assert first["run"]["compiled_here"] == 0, "the first compile runs in a child Python"
         second = _child(SECOND, resources, first["cache"])
         assert second["run"]["status"] == ["FINISHED"]
         assert second["run"]["backend"] == first["run"]["backend"]
         assert second["cache"] == first["cache"]
         assert second["unchanged"], "the second session loads the kernels, it does not compile"
+        assert second["run"]["compiled_here"] == 0
         print(f"\nfirst detect (compiles) {first['run']['seconds']:.2f} s, "
               f"second session {second['run']['seconds']:.2f} s")
     finally:

@@ -4,6 +4,7 @@ labels, and the same detector results."""
 
 import importlib.util
 import math
+import os
 
 import numpy as np
 import pytest
@@ -324,3 +325,58 @@ def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
         np.testing.assert_allclose(fast.angle, slow.angle, rtol=0, atol=1e-4)
     # The one-face split is exercised: it adds features of its own.
     assert runs[0][0].is_feature.sum() > runs[0][1].is_feature.sum()
+
+
+
+SIGNATURES_AFTER_RUNS = """
+import json, sys
+import numpy as np
+from core import Parameters, detect
+from core.detect import kernels
+from core.detect.neighbourhoods import normalised_frame
+from core.evaluation import shapes
+
+def signatures(compiled):
+    return {name: set(getattr(compiled, name).signatures) for name in dir(compiled)
+            if hasattr(getattr(compiled, name), "signatures")}
+
+def noisy(noise):
+    points, _ = shapes.cube_with_hole(spacing=0.5)
+    return normalised_frame(shapes.jitter(points, noise, seed=3))
+
+compiled = kernels.load()
+loaded = signatures(compiled)
+clean, _ = shapes.cube_with_hole(spacing=0.5)
+frozen = noisy(0.8)
+frozen.setflags(write=False)
+runs = [(clean, {}), (noisy(0.4), {"tuning": True}), (noisy(3.0), {}),
+        (noisy(0.4), {"params": Parameters(method="global")}), (frozen, {}),
+        (np.asfortranarray(noisy(0.4)), {}), (noisy(0.4).astype(np.float32), {})]
+found = [bool(detect(points, **options).is_feature.any()) for points, options in runs]
+added = {name: sorted(map(str, sigs - loaded[name]))
+         for name, sigs in signatures(compiled).items() if sigs - loaded[name]}
+print(json.dumps({"found": found, "added": added}))
+"""
+
+
+def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
+    # numba compiles once per argument type, and a read-only or strided
+    # array is another type. A run that met one would compile in its own
+    # process, with the GIL held, after load() had compiled the rest in a
+    # child Python: the stall in Blender's interface and in the cancel
+    # poll that the child is there to avoid. So no kind of run or input
+    # adds a signature to what load() compiled: clean and noisy, heavy
+    # noise (the projection and the strided rows), live tuning, the global
+    # method, read-only, float32 and Fortran-order points. In a fresh
+    # process, since this one's earlier tests have called the kernels.
+    import json
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([sys.executable, "-c", SIGNATURES_AFTER_RUNS], capture_output=True,
+                          text=True, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.splitlines()[-1])
+    assert all(result["found"]), result["found"]
+    assert not result["added"], result["added"]

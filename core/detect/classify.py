@@ -213,7 +213,7 @@ def _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, lab
         np.ascontiguousarray(nbr[:, :k], dtype=np.int64), np.ascontiguousarray(centres, dtype=np.int64),
         np.ascontiguousarray(lines, dtype=np.float64), np.ascontiguousarray(valid),
         np.ascontiguousarray(labels, dtype=np.int64),
-        np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))),
+        kernels.writable(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (B,))),
         np.asarray(I, dtype=np.int64), np.asarray(J, dtype=np.int64),
         float(params.min_cluster_share),
         int(params.max_clusters), float(params.min_cluster_relative),

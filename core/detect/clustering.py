@@ -253,7 +253,7 @@ def cluster_lines(lines: np.ndarray, valid: np.ndarray, sigma: np.ndarray | floa
         out = np.empty((B, n), dtype=np.int64)
         lines = np.ascontiguousarray(lines, dtype=np.float64)
         valid = np.ascontiguousarray(valid)
-        sigma = np.ascontiguousarray(sigma)
+        sigma = kernels.writable(sigma)
         # A noisy neighbourhood can take a millisecond: small chunks keep
         # the ticks (progress, cancel) frequent.
         for start in range(0, B, COMPILED_CHUNK):

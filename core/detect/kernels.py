@@ -19,6 +19,14 @@ module. ``SHARP_FEATURES_KERNEL_CACHE`` names another folder: Blender's
 extension sets it to its user folder (operators/kernel_cache.py), since its
 own folder is replaced at every upgrade and may be read-only.
 
+That first compile runs in a child Python (:func:`_compile_in_child`), and
+this process then reads what it cached. numba's compiler is Python code
+that holds the GIL for seconds at a time, so compiled here it would stall
+the cancel poll and Blender's interface (measured: a 6.4 s gap between
+polls); waiting on a child holds nothing. A marker in the cache folder,
+named by the kernels' sources and the numba and Python versions, says that
+the cache is warm, so that later runs start no child.
+
 Why compiled: each stage is a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
 whole-array passes per block (one per merge round of the clustering), and on
@@ -33,7 +41,11 @@ threads at once.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
+import subprocess
+import sys
 import threading
 from functools import lru_cache
 
@@ -49,15 +61,91 @@ CACHE_ENV = "SHARP_FEATURES_KERNEL_CACHE"
 _LOADING = threading.Lock()
 
 
+#: The folder of core/: its parent is the root that a child Python imports
+#: ``core`` from, whatever package this extension is installed as.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_ROOT = os.path.dirname(os.path.dirname(_HERE))
+#: The modules whose machine code numba caches, and this one (the kernels'
+#: first calls, which fix their signatures, are in :func:`_try_each`).
+_SOURCES = ("numba_kernels.py", "numba_analysis.py", "numba_eigen.py", "kernels.py")
+#: The child's whole program: the kernels loaded with the parent's
+#: ``sys.path`` and the extension's root before it.
+_CHILD = ("import json, os, sys; sys.path[:0] = json.loads(sys.argv[1]); "
+          "from core.detect import kernels; "
+          "kernels._load_here(os.environ.get(kernels.CACHE_ENV, '').strip())")
+#: A child that has not finished by then is stopped, and the compile is done here.
+CHILD_TIMEOUT = 900.0
+
+
 @lru_cache(maxsize=1)
 def _compiled():
     with _LOADING:
+        cache_dir = os.environ.get(CACHE_ENV, "").strip()
+        marker = _warm_marker(cache_dir)
+        cold = marker is not None and not os.path.exists(marker)
+        if cold:
+            _compile_in_child()
         try:
-            numba_kernels = _import_kernels(os.environ.get(CACHE_ENV, "").strip())
-            _try_each(numba_kernels)
+            numba_kernels = _load_here(cache_dir)
         except Exception:  # no numba, numba refusing this numpy, or a failed compile
             return None
+        if cold:
+            try:
+                with open(marker, "w", encoding="utf-8") as out:
+                    out.write("the kernels' cache beside this file is warm\n")
+            except OSError:
+                pass  # the next run asks a child again; it then compiles nothing
         return numba_kernels
+
+
+def _load_here(cache_dir: str):
+    """The kernels imported and run once in this process (a cache read, or
+    the compile itself where the cache is cold)."""
+    numba_kernels = _import_kernels(cache_dir)
+    _try_each(numba_kernels)
+    return numba_kernels
+
+
+def _warm_marker(cache_dir: str) -> str | None:
+    """The path of the file that says the cache is warm for these kernels,
+    this numba and this Python; None where numba is missing or the folder
+    cannot be written (then the kernels compile in this process, as numba's
+    own fallback folder is not ours to mark)."""
+    try:
+        from importlib.metadata import version
+        numba_version = version("numba")
+    except Exception:  # not installed, or installed without its metadata
+        return None
+    folder = cache_dir or os.path.join(_HERE, "__pycache__")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return None
+    if not os.access(folder, os.W_OK):
+        return None
+    digest = hashlib.sha256(f"{numba_version} {sys.version} {sys.platform}".encode())
+    for name in _SOURCES:
+        with open(os.path.join(_HERE, name), "rb") as source:
+            digest.update(source.read())
+    return os.path.join(folder, f"sharp_features_kernels_{digest.hexdigest()[:16]}.warm")
+
+
+def _compile_in_child() -> bool:
+    """Compile the kernels into numba's cache in a child Python; True when it
+    finished well. The wait holds no GIL. Where no child can run (no Python
+    executable: an embedding that gives none), it fails and the caller
+    compiles here, as before."""
+    executable = sys.executable
+    if not executable or not os.path.basename(executable).lower().startswith("python"):
+        return False
+    try:
+        done = subprocess.run(
+            [executable, "-I", "-B", "-c", _CHILD, json.dumps([_ROOT, *sys.path])],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            timeout=CHILD_TIMEOUT, creationflags=getattr(subprocess, "CREATE_NO_WINDOW", 0))
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return done.returncode == 0
 
 
 def _import_kernels(cache_dir: str):
@@ -139,6 +227,17 @@ def load(tick=None):
     if tick is None or _compiled.cache_info().currsize:
         return _compiled()
     return call_polling(_compiled, tick, 0.05)
+
+
+def writable(array, dtype=None):
+    """``array`` as a writable C-contiguous array (a copy only where it is
+    not one already). numba compiles a kernel once per type of each
+    argument, and a read-only array is another type: a view such as a
+    broadcast σ would make a run compile the kernel again, in this process
+    and with the GIL held, after :func:`load` has loaded the rest."""
+    import numpy as np
+
+    return np.require(array, dtype, ("C_CONTIGUOUS", "WRITEABLE"))
 
 
 def backend() -> str:
