@@ -3,8 +3,11 @@ replace: the same flatness deviations, the same clusters with the same
 labels, and the same detector results."""
 
 import importlib.util
+import json
 import math
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -327,9 +330,8 @@ def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
     assert runs[0][0].is_feature.sum() > runs[0][1].is_feature.sum()
 
 
-
 SIGNATURES_AFTER_RUNS = """
-import json, sys
+import json
 import numpy as np
 from core import Parameters, detect
 from core.detect import kernels
@@ -369,10 +371,6 @@ def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
     # noise (the projection and the strided rows), live tuning, the global
     # method, read-only, float32 and Fortran-order points. In a fresh
     # process, since this one's earlier tests have called the kernels.
-    import json
-    import subprocess
-    import sys
-
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     proc = subprocess.run([sys.executable, "-c", SIGNATURES_AFTER_RUNS], capture_output=True,
                           text=True, cwd=root, timeout=600)
