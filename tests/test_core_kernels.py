@@ -378,3 +378,36 @@ def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
     result = json.loads(proc.stdout.splitlines()[-1])
     assert all(result["found"]), result["found"]
     assert not result["added"], result["added"]
+
+
+def test_the_warm_marker_names_the_kernels_sources_and_versions(tmp_path, monkeypatch):
+    # The marker is what stops a later run from starting a child: one name
+    # per cache folder and set of kernel sources, and another when a
+    # kernel's source changes (an upgrade of the extension), so that the
+    # new kernels compile in a child again.
+    marker = kernels._warm_marker(str(tmp_path))
+    assert marker is not None and os.path.dirname(marker) == str(tmp_path)
+    assert kernels._warm_marker(str(tmp_path)) == marker
+    assert not os.path.exists(marker)  # naming it writes nothing
+    # A folder that cannot be made: no marker, so no child (numba then
+    # falls back to a folder of its own, which is not ours to mark).
+    (tmp_path / "a file").write_text("")
+    assert kernels._warm_marker(str(tmp_path / "a file" / "kernels")) is None
+    changed = tmp_path / "changed"
+    changed.mkdir()
+    for name in kernels._SOURCES:
+        with open(os.path.join(kernels._HERE, name), "rb") as source:
+            text = source.read()
+        (changed / name).write_bytes(text + (b"# changed\n" if name == kernels._SOURCES[0] else b""))
+    monkeypatch.setattr(kernels, "_HERE", str(changed))
+    other = kernels._warm_marker(str(tmp_path))
+    assert other is not None and other != marker
+
+
+def test_without_a_python_executable_the_kernels_compile_in_the_process(monkeypatch):
+    # An embedding whose sys.executable is not a Python (or is missing)
+    # starts no child; load() then compiles in its own process, as before.
+    monkeypatch.setattr(sys, "executable", "/opt/blender/blender")
+    assert kernels._compile_in_child() is False
+    monkeypatch.setattr(sys, "executable", "/nonexistent/bin/python3")
+    assert kernels._compile_in_child() is False

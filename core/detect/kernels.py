@@ -124,9 +124,12 @@ def _warm_marker(cache_dir: str) -> str | None:
     if not os.access(folder, os.W_OK):
         return None
     digest = hashlib.sha256(f"{numba_version} {sys.version} {sys.platform}".encode())
-    for name in _SOURCES:
-        with open(os.path.join(_HERE, name), "rb") as source:
-            digest.update(source.read())
+    try:
+        for name in _SOURCES:
+            with open(os.path.join(_HERE, name), "rb") as source:
+                digest.update(source.read())
+    except OSError:  # sources not on disk (imported from an archive): numba caches nothing
+        return None
     return os.path.join(folder, f"sharp_features_kernels_{digest.hexdigest()[:16]}.warm")
 
 
@@ -140,10 +143,11 @@ def _compile_in_child() -> bool:
         return False
     try:
         done = subprocess.run(
-            [executable, "-I", "-B", "-c", _CHILD, json.dumps([_ROOT, *sys.path])],
+            [executable, "-I", "-B", "-c", _CHILD,
+             json.dumps([_ROOT, *(str(entry) for entry in sys.path)])],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             timeout=CHILD_TIMEOUT, creationflags=getattr(subprocess, "CREATE_NO_WINDOW", 0))
-    except (OSError, subprocess.SubprocessError):
+    except (OSError, ValueError, subprocess.SubprocessError):
         return False
     return done.returncode == 0
 
