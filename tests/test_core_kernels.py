@@ -380,28 +380,56 @@ def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
     assert not result["added"], result["added"]
 
 
-def test_the_warm_marker_names_the_kernels_sources_and_versions(tmp_path, monkeypatch):
-    # The marker is what stops a later run from starting a child: one name
-    # per cache folder and set of kernel sources, and another when a
-    # kernel's source changes (an upgrade of the extension), so that the
-    # new kernels compile in a child again.
-    marker = kernels._warm_marker(str(tmp_path))
-    assert marker is not None and os.path.dirname(marker) == str(tmp_path)
-    assert kernels._warm_marker(str(tmp_path)) == marker
-    assert not os.path.exists(marker)  # naming it writes nothing
-    # A folder that cannot be made: no marker, so no child (numba then
-    # falls back to a folder of its own, which is not ours to mark).
+def test_each_build_of_the_kernels_caches_in_a_folder_named_by_all_its_sources(tmp_path, monkeypatch):
+    # numba's cache checks only the file a kernel is defined in, so an
+    # upgrade that changed a constant of gauss_map.py or a helper of
+    # numba_eigen.py alone would run the old machine code from the kept
+    # user folder. So the sources are numba_kernels.py and every module it
+    # imports, and a change of any of them names another build folder, in
+    # which the new kernels compile in a child again.
+    sources = kernels.kernel_sources()
+    assert {"numba_kernels.py", "numba_analysis.py", "numba_eigen.py", "gauss_map.py",
+            "kernels.py"} <= set(sources)
+    assert "detector.py" not in sources  # a change elsewhere keeps the compiled kernels
+    folder = kernels._cache_folder(str(tmp_path))
+    assert folder is not None and os.path.dirname(folder) == str(tmp_path)
+    assert os.path.isdir(folder) and os.listdir(folder) == []  # no marker: the cache is cold
+    assert kernels._cache_folder(str(tmp_path)) == folder
+    # A folder that cannot be made: None, so no child (numba then falls
+    # back to a folder of its own, and the compile is done in the process).
     (tmp_path / "a file").write_text("")
-    assert kernels._warm_marker(str(tmp_path / "a file" / "kernels")) is None
-    changed = tmp_path / "changed"
-    changed.mkdir()
-    for name in kernels._SOURCES:
-        with open(os.path.join(kernels._HERE, name), "rb") as source:
-            text = source.read()
-        (changed / name).write_bytes(text + (b"# changed\n" if name == kernels._SOURCES[0] else b""))
-    monkeypatch.setattr(kernels, "_HERE", str(changed))
-    other = kernels._warm_marker(str(tmp_path))
-    assert other is not None and other != marker
+    assert kernels._cache_folder(str(tmp_path / "a file" / "kernels")) is None
+    builds = {}
+    for changed in sources:
+        copy = tmp_path / "sources" / changed
+        copy.mkdir(parents=True)
+        for name in os.listdir(kernels._HERE):
+            if name.endswith(".py"):
+                with open(os.path.join(kernels._HERE, name), "rb") as source:
+                    text = source.read()
+                (copy / name).write_bytes(text + (b"X = 1\n" if name == changed else b""))
+        monkeypatch.setattr(kernels, "_HERE", str(copy))
+        builds[changed] = kernels._cache_folder(str(tmp_path))
+    assert folder not in builds.values() and len(set(builds.values())) == len(sources), builds
+
+
+def test_a_new_build_forgets_all_but_the_newest_old_builds(tmp_path):
+    # An upgrade leaves the last version's build in the user folder; a
+    # handful are kept (two Blender versions may share the folder), the
+    # rest are deleted, and nothing but builds is touched.
+    old = []
+    for age in range(kernels.KEPT_BUILDS + 2):
+        build = tmp_path / f"kernels-{age:016x}"
+        build.mkdir()
+        (build / kernels.MARKER).write_text("")
+        os.utime(build, (1e9 - age * 1000, 1e9 - age * 1000))
+        old.append(build)
+    (tmp_path / "kept.txt").write_text("not a build")
+    current = tmp_path / "kernels-current"
+    current.mkdir()
+    kernels._forget_old_builds(str(current))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [current.name, "kept.txt", *(b.name for b in old[:kernels.KEPT_BUILDS])])
 
 
 def test_without_a_python_executable_the_kernels_compile_in_the_process(monkeypatch):

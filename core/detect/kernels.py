@@ -23,9 +23,11 @@ That first compile runs in a child Python (:func:`_compile_in_child`), and
 this process then reads what it cached. numba's compiler is Python code
 that holds the GIL for seconds at a time, so compiled here it would stall
 the cancel poll and Blender's interface (measured: a 6.4 s gap between
-polls); waiting on a child holds nothing. A marker in the cache folder,
-named by the kernels' sources and the numba and Python versions, says that
-the cache is warm, so that later runs start no child.
+polls); waiting on a child holds nothing. Each build of the kernels
+caches into a folder of its own, named by the text of their sources and
+the numba and Python versions (:func:`_cache_folder`), since numba's own
+cache would miss a change in any file but a kernel's own; a marker in it
+says that the cache is warm, so that later runs start no child.
 
 Why compiled: each stage is a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
@@ -65,72 +67,131 @@ _LOADING = threading.Lock()
 #: ``core`` from, whatever package this extension is installed as.
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _ROOT = os.path.dirname(os.path.dirname(_HERE))
-#: The modules whose machine code numba caches, and this one (the kernels'
-#: first calls, which fix their signatures, are in :func:`_try_each`).
-_SOURCES = ("numba_kernels.py", "numba_analysis.py", "numba_eigen.py", "kernels.py")
+#: The module of the kernels; :func:`kernel_sources` follows its imports.
+_KERNELS = "numba_kernels.py"
 #: The child's whole program: the kernels loaded with the parent's
 #: ``sys.path`` and the extension's root before it.
 _CHILD = ("import json, os, sys; sys.path[:0] = json.loads(sys.argv[1]); "
           "from core.detect import kernels; "
-          "kernels._load_here(os.environ.get(kernels.CACHE_ENV, '').strip())")
+          "kernels._load_here(kernels._cache_folder(os.environ.get(kernels.CACHE_ENV, '').strip()))")
 #: A child that has not finished by then is stopped, and the compile is done here.
 CHILD_TIMEOUT = 900.0
+#: The file in a build's folder that says its cache is warm.
+MARKER = "kernels.warm"
+#: Builds of other sources or versions kept beside the current one: two
+#: Blender versions that share a user folder (``BLENDER_USER_RESOURCES``)
+#: keep theirs, and an upgrade's leftovers do not pile up.
+KEPT_BUILDS = 3
 
 
 @lru_cache(maxsize=1)
 def _compiled():
     with _LOADING:
-        cache_dir = os.environ.get(CACHE_ENV, "").strip()
-        marker = _warm_marker(cache_dir)
+        folder = _cache_folder(os.environ.get(CACHE_ENV, "").strip())
+        marker = None if folder is None else os.path.join(folder, MARKER)
         cold = marker is not None and not os.path.exists(marker)
         if cold:
             _compile_in_child()
         try:
-            numba_kernels = _load_here(cache_dir)
+            numba_kernels = _load_here(folder)
         except Exception:  # no numba, numba refusing this numpy, or a failed compile
             return None
         if cold:
             try:
                 with open(marker, "w", encoding="utf-8") as out:
-                    out.write("the kernels' cache beside this file is warm\n")
+                    out.write("the kernels' cache in this folder is warm\n")
             except OSError:
                 pass  # the next run asks a child again; it then compiles nothing
+            _forget_old_builds(folder)
         return numba_kernels
 
 
-def _load_here(cache_dir: str):
+def _load_here(folder: str | None):
     """The kernels imported and run once in this process (a cache read, or
-    the compile itself where the cache is cold)."""
-    numba_kernels = _import_kernels(cache_dir)
+    the compile itself where the cache is cold), cached in ``folder`` or,
+    where it is None, where numba caches by itself."""
+    numba_kernels = _import_kernels(folder or "")
     _try_each(numba_kernels)
     return numba_kernels
 
 
-def _warm_marker(cache_dir: str) -> str | None:
-    """The path of the file that says the cache is warm for these kernels,
-    this numba and this Python; None where numba is missing or the folder
-    cannot be written (then the kernels compile in this process, as numba's
-    own fallback folder is not ours to mark)."""
+def kernel_sources() -> list[str]:
+    """The files of core/detect whose text decides the kernels' machine
+    code: numba_kernels.py and every module of the package that it imports,
+    directly or not (numba freezes their constants into the machine code
+    and compiles the jitted functions it calls into their callers), and
+    this module, whose :func:`_try_each` fixes the kernels' signatures.
+
+    numba's own cache checks only the file a function is defined in: a
+    change of a constant in gauss_map.py, or of a helper in numba_eigen.py
+    alone (an upgrade of the extension, whose cache in the user folder is
+    kept), would run the old machine code. So the build's folder is named
+    by all of these (:func:`_cache_folder`)."""
+    import ast
+
+    todo, seen = [_KERNELS], []
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.append(name)
+        with open(os.path.join(_HERE, name), "rb") as source:
+            tree = ast.parse(source.read())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                names = [node.module.split(".")[0]] if node.module else [a.name for a in node.names]
+                todo.extend(f"{m}.py" for m in names if os.path.isfile(os.path.join(_HERE, f"{m}.py")))
+    return sorted(set(seen) | {os.path.basename(__file__)})
+
+
+def _cache_folder(cache_dir: str) -> str | None:
+    """The folder numba caches this build of the kernels in:
+    ``kernels-<digest>`` in ``cache_dir`` (or, where none is given, in
+    ``__pycache__`` beside this module), the digest of the numba and Python
+    versions, the platform and the text of :func:`kernel_sources`, so that
+    changed sources compile into a fresh folder. None where numba is
+    missing, the sources are not on disk (imported from an archive: numba
+    caches nothing then) or the folder cannot be made or written: numba
+    then caches where it would by itself, and the kernels compile in this
+    process."""
     try:
         from importlib.metadata import version
         numba_version = version("numba")
     except Exception:  # not installed, or installed without its metadata
         return None
-    folder = cache_dir or os.path.join(_HERE, "__pycache__")
+    digest = hashlib.sha256(f"{numba_version} {sys.version} {sys.platform}".encode())
+    try:
+        for name in kernel_sources():
+            with open(os.path.join(_HERE, name), "rb") as source:
+                digest.update(name.encode() + b"\0" + source.read() + b"\0")
+    except (OSError, SyntaxError, ValueError):
+        return None
+    root = cache_dir or os.path.join(_HERE, "__pycache__")
+    folder = os.path.join(root, f"kernels-{digest.hexdigest()[:16]}")
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError:
         return None
-    if not os.access(folder, os.W_OK):
-        return None
-    digest = hashlib.sha256(f"{numba_version} {sys.version} {sys.platform}".encode())
+    return folder if os.access(folder, os.W_OK) else None
+
+
+def _forget_old_builds(folder: str) -> None:
+    """Delete the builds beside ``folder`` beyond the newest
+    :data:`KEPT_BUILDS` (by their folders' modification time), once, when
+    a new build has just been compiled. Best effort: a folder that cannot be
+    read or removed stays."""
+    import shutil
+
+    root, current = os.path.split(folder)
     try:
-        for name in _SOURCES:
-            with open(os.path.join(_HERE, name), "rb") as source:
-                digest.update(source.read())
-    except OSError:  # sources not on disk (imported from an archive): numba caches nothing
-        return None
-    return os.path.join(folder, f"sharp_features_kernels_{digest.hexdigest()[:16]}.warm")
+        others = [os.path.join(root, name) for name in os.listdir(root)
+                  if name.startswith("kernels-") and name != current
+                  and os.path.isdir(os.path.join(root, name))]
+        others.sort(key=os.path.getmtime, reverse=True)
+    except OSError:
+        return
+    for old in others[KEPT_BUILDS:]:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _compile_in_child() -> bool:
