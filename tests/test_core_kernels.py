@@ -413,6 +413,23 @@ def test_each_build_of_the_kernels_caches_in_a_folder_named_by_all_its_sources(t
     assert folder not in builds.values() and len(set(builds.values())) == len(sources), builds
 
 
+def test_the_kernels_sources_follow_every_form_of_relative_import(tmp_path, monkeypatch):
+    # A module the kernels import is one of their sources however it is
+    # imported; absolute imports (numba, math) and names that are not
+    # modules of the package are not.
+    (tmp_path / "numba_kernels.py").write_text(
+        "import math\nfrom .consts import C\n    from . import (helpers,\n        more)\n"
+        "from .consts import D  # again\nfrom . import not_a_module\n")
+    (tmp_path / "consts.py").write_text("C = 1\nD = 2\n")
+    (tmp_path / "helpers.py").write_text("from .deep import E\n")
+    (tmp_path / "deep.py").write_text("E = 3\n")
+    (tmp_path / "more.py").write_text("")
+    (tmp_path / "unused.py").write_text("")
+    monkeypatch.setattr(kernels, "_HERE", str(tmp_path))
+    assert kernels.kernel_sources() == ["consts.py", "deep.py", "helpers.py", "kernels.py",
+                                        "more.py", "numba_kernels.py"]
+
+
 def test_a_new_build_forgets_all_but_the_newest_old_builds(tmp_path):
     # An upgrade leaves the last version's build in the user folder; a
     # handful are kept (two Blender versions may share the folder), the

@@ -46,6 +46,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -76,6 +77,10 @@ _CHILD = ("import json, os, sys; sys.path[:0] = json.loads(sys.argv[1]); "
           "kernels._load_here(kernels._cache_folder(os.environ.get(kernels.CACHE_ENV, '').strip()))")
 #: A child that has not finished by then is stopped, and the compile is done here.
 CHILD_TIMEOUT = 900.0
+#: ``from .module import names`` and ``from . import modules``, at any
+#: indent: a pattern, not a parse, since this runs at every process's start
+#: (a parse of the kernels' 100 kB took 0.1 s).
+_RELATIVE_IMPORT = re.compile(r"^[ \t]*from[ \t]+\.(\w*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)", re.M)
 #: The file in a build's folder that says its cache is warm.
 MARKER = "kernels.warm"
 #: Builds of other sources or versions kept beside the current one: two
@@ -127,8 +132,6 @@ def kernel_sources() -> list[str]:
     alone (an upgrade of the extension, whose cache in the user folder is
     kept), would run the old machine code. So the build's folder is named
     by all of these (:func:`_cache_folder`)."""
-    import ast
-
     todo, seen = [_KERNELS], []
     while todo:
         name = todo.pop()
@@ -136,11 +139,10 @@ def kernel_sources() -> list[str]:
             continue
         seen.append(name)
         with open(os.path.join(_HERE, name), "rb") as source:
-            tree = ast.parse(source.read())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                names = [node.module.split(".")[0]] if node.module else [a.name for a in node.names]
-                todo.extend(f"{m}.py" for m in names if os.path.isfile(os.path.join(_HERE, f"{m}.py")))
+            text = source.read().decode("utf-8")
+        for module, names in _RELATIVE_IMPORT.findall(text):
+            found = [module] if module else re.findall(r"\w+", names)
+            todo.extend(f"{m}.py" for m in found if os.path.isfile(os.path.join(_HERE, f"{m}.py")))
     return sorted(set(seen) | {os.path.basename(__file__)})
 
 
@@ -155,11 +157,10 @@ def _cache_folder(cache_dir: str) -> str | None:
     then caches where it would by itself, and the kernels compile in this
     process."""
     try:
-        from importlib.metadata import version
-        numba_version = version("numba")
-    except Exception:  # not installed, or installed without its metadata
+        import numba  # the kernels' load imports it next in any case
+    except Exception:  # not installed, or refusing this numpy
         return None
-    digest = hashlib.sha256(f"{numba_version} {sys.version} {sys.platform}".encode())
+    digest = hashlib.sha256(f"{numba.__version__} {sys.version} {sys.platform}".encode())
     try:
         for name in kernel_sources():
             with open(os.path.join(_HERE, name), "rb") as source:
