@@ -433,7 +433,7 @@ def test_the_kernels_sources_follow_every_form_of_relative_import(tmp_path, monk
 def test_a_new_build_forgets_all_but_the_newest_old_builds(tmp_path):
     # An upgrade leaves the last version's build in the user folder; a
     # handful are kept (two Blender versions may share the folder), the
-    # rest are deleted, and nothing but builds is touched.
+    # rest are deleted, and nothing but the kernels' own files is touched.
     old = []
     for age in range(kernels.KEPT_BUILDS + 2):
         build = tmp_path / f"kernels-{age:016x}"
@@ -442,11 +442,30 @@ def test_a_new_build_forgets_all_but_the_newest_old_builds(tmp_path):
         os.utime(build, (1e9 - age * 1000, 1e9 - age * 1000))
         old.append(build)
     (tmp_path / "kept.txt").write_text("not a build")
+    # What releases before the build folders left: numba's files of these
+    # kernels in numba's folder for their source folder and beside the
+    # sources, and the old warm marker. Only those, by name, go.
+    ours = ["numba_kernels.grid_nearest-653.py311.nbi", "numba_eigen.largest-30.py311.1.nbc",
+            "numba_analysis.analyse_points-247.py311.nbi"]
+    for name in ours + ["sharp_features_kernels_0123456789abcdef.warm"]:
+        (tmp_path / name).write_text("")
+    legacy = tmp_path / f"detect_{'a' * 40}"
+    shared = tmp_path / f"detect_{'b' * 40}"
+    for folder in (legacy, shared):
+        folder.mkdir()
+        for name in ours:
+            (folder / name).write_text("")
+    (shared / "someone_else.nbi").write_text("")
+    (tmp_path / "other_module.f-1.py311.nbi").write_text("")
+    (tmp_path / "notes.warm").write_text("")
     current = tmp_path / "kernels-current"
     current.mkdir()
     kernels._forget_old_builds(str(current))
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [current.name, "kept.txt", *(b.name for b in old[:kernels.KEPT_BUILDS])])
+        [current.name, "kept.txt", *(b.name for b in old[:kernels.KEPT_BUILDS]), shared.name,
+         "other_module.f-1.py311.nbi", "notes.warm"])
+    assert [p.name for p in shared.iterdir()] == ["someone_else.nbi"]
+    assert all((b / kernels.MARKER).exists() for b in old[:kernels.KEPT_BUILDS])
 
 
 def test_without_a_python_executable_the_kernels_compile_in_the_process(monkeypatch):

@@ -81,6 +81,12 @@ CHILD_TIMEOUT = 900.0
 #: indent: a pattern, not a parse, since this runs at every process's start
 #: (a parse of the kernels' 100 kB took 0.1 s).
 _RELATIVE_IMPORT = re.compile(r"^[ \t]*from[ \t]+\.(\w*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)", re.M)
+#: What releases before the build folders left in the cache folder: numba's
+#: files of these kernels (in numba's own folder for a source folder,
+#: ``detect_<sha1 of its path>``, or beside the sources) and the warm marker.
+_LEGACY_FILE = re.compile(r"^(?:(?:numba_kernels|numba_analysis|numba_eigen)\..+\.(?:nbi|nbc)"
+                          r"|sharp_features_kernels_[0-9a-f]{16}\.warm)$")
+_LEGACY_FOLDER = re.compile(r"^detect_[0-9a-f]{40}$")
 #: The file in a build's folder that says its cache is warm.
 MARKER = "kernels.warm"
 #: Builds of other sources or versions kept beside the current one: two
@@ -178,14 +184,17 @@ def _cache_folder(cache_dir: str) -> str | None:
 
 def _forget_old_builds(folder: str) -> None:
     """Delete the builds beside ``folder`` beyond the newest
-    :data:`KEPT_BUILDS` (by their folders' modification time), once, when
-    a new build has just been compiled. Best effort: a folder that cannot be
-    read or removed stays."""
+    :data:`KEPT_BUILDS` (by their folders' modification time), and what
+    releases before the build folders left there (numba's files of these
+    kernels and their warm markers, by name only), once, when a new build
+    has just been compiled. Best effort: what cannot be read or removed
+    stays."""
     import shutil
 
     root, current = os.path.split(folder)
     try:
-        others = [os.path.join(root, name) for name in os.listdir(root)
+        names = os.listdir(root)
+        others = [os.path.join(root, name) for name in names
                   if name.startswith("kernels-") and name != current
                   and os.path.isdir(os.path.join(root, name))]
         others.sort(key=os.path.getmtime, reverse=True)
@@ -193,6 +202,25 @@ def _forget_old_builds(folder: str) -> None:
         return
     for old in others[KEPT_BUILDS:]:
         shutil.rmtree(old, ignore_errors=True)
+    for name in names:
+        path = os.path.join(root, name)
+        if _LEGACY_FILE.match(name):
+            _remove(path)
+        elif _LEGACY_FOLDER.match(name) and os.path.isdir(path):
+            try:
+                for inner in os.listdir(path):
+                    if _LEGACY_FILE.match(inner):
+                        _remove(os.path.join(path, inner))
+                os.rmdir(path)  # only where nothing else was in it
+            except OSError:
+                pass
+
+
+def _remove(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
 
 
 def _compile_in_child() -> bool:
