@@ -380,26 +380,27 @@ def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
     assert not result["added"], result["added"]
 
 
-def test_each_build_of_the_kernels_caches_in_a_folder_named_by_all_its_sources(tmp_path, monkeypatch):
+def test_the_warm_marker_is_named_by_all_the_kernels_sources(tmp_path, monkeypatch):
     # numba's cache checks only the file a kernel is defined in, so an
     # upgrade that changed a constant of gauss_map.py or a helper of
     # numba_eigen.py alone would run the old machine code from the kept
     # user folder. So the sources are numba_kernels.py and every module it
-    # imports, and a change of any of them names another build folder, in
-    # which the new kernels compile in a child again.
+    # imports, and a change of any of them names another marker: the cache
+    # is cold, it is emptied of these kernels, and they compile again.
     sources = kernels.kernel_sources()
     assert {"numba_kernels.py", "numba_analysis.py", "numba_eigen.py", "gauss_map.py",
             "kernels.py"} <= set(sources)
     assert "detector.py" not in sources  # a change elsewhere keeps the compiled kernels
-    folder = kernels._cache_folder(str(tmp_path))
-    assert folder is not None and os.path.dirname(folder) == str(tmp_path)
-    assert os.path.isdir(folder) and os.listdir(folder) == []  # no marker: the cache is cold
-    assert kernels._cache_folder(str(tmp_path)) == folder
-    # A folder that cannot be made: None, so no child (numba then falls
-    # back to a folder of its own, and the compile is done in the process).
+    marker = kernels._warm_marker(str(tmp_path))
+    assert marker is not None and os.path.dirname(marker) == str(tmp_path)
+    assert kernels._MARKER.match(os.path.basename(marker))
+    assert kernels._warm_marker(str(tmp_path)) == marker
+    assert not os.path.exists(marker)  # naming it writes nothing
+    # A folder that cannot be made: no marker, so no child (numba then
+    # falls back to a folder of its own, and the compile is done in the process).
     (tmp_path / "a file").write_text("")
-    assert kernels._cache_folder(str(tmp_path / "a file" / "kernels")) is None
-    builds = {}
+    assert kernels._warm_marker(str(tmp_path / "a file" / "kernels")) is None
+    markers = {}
     for changed in sources:
         copy = tmp_path / "sources" / changed
         copy.mkdir(parents=True)
@@ -409,8 +410,8 @@ def test_each_build_of_the_kernels_caches_in_a_folder_named_by_all_its_sources(t
                     text = source.read()
                 (copy / name).write_bytes(text + (b"X = 1\n" if name == changed else b""))
         monkeypatch.setattr(kernels, "_HERE", str(copy))
-        builds[changed] = kernels._cache_folder(str(tmp_path))
-    assert folder not in builds.values() and len(set(builds.values())) == len(sources), builds
+        markers[changed] = kernels._warm_marker(str(tmp_path))
+    assert marker not in markers.values() and len(set(markers.values())) == len(sources), markers
 
 
 def test_the_kernels_sources_follow_every_form_of_relative_import(tmp_path, monkeypatch):
@@ -430,42 +431,33 @@ def test_the_kernels_sources_follow_every_form_of_relative_import(tmp_path, monk
                                         "more.py", "numba_kernels.py"]
 
 
-def test_a_new_build_forgets_all_but_the_newest_old_builds(tmp_path):
-    # An upgrade leaves the last version's build in the user folder; a
-    # handful are kept (two Blender versions may share the folder), the
-    # rest are deleted, and nothing but the kernels' own files is touched.
-    old = []
-    for age in range(kernels.KEPT_BUILDS + 2):
-        build = tmp_path / f"kernels-{age:016x}"
-        build.mkdir()
-        (build / kernels.MARKER).write_text("")
-        os.utime(build, (1e9 - age * 1000, 1e9 - age * 1000))
-        old.append(build)
-    (tmp_path / "kept.txt").write_text("not a build")
-    # What releases before the build folders left: numba's files of these
-    # kernels in numba's folder for their source folder and beside the
-    # sources, and the old warm marker. Only those, by name, go.
+def test_a_cold_cache_is_emptied_of_these_kernels_and_of_nothing_else(tmp_path):
+    # What an earlier version compiled would be loaded for every kernel
+    # whose own file is unchanged. So before a cold compile numba's files
+    # of these kernels go, beside the sources (numba's default) and in
+    # numba's folders in a given cache folder, with the old markers and a
+    # write's leftover temporary file; others' files, and numba's folders
+    # that hold them, stay.
     ours = ["numba_kernels.grid_nearest-653.py311.nbi", "numba_eigen.largest-30.py311.1.nbc",
-            "numba_analysis.analyse_points-247.py311.nbi"]
+            "numba_analysis.analyse_points-247.py311.nbi",
+            "numba_kernels.bounds-751.py311.1.nbc.tmp.0123456789abcdef"]
     for name in ours + ["sharp_features_kernels_0123456789abcdef.warm"]:
         (tmp_path / name).write_text("")
-    legacy = tmp_path / f"detect_{'a' * 40}"
+    alone = tmp_path / f"detect_{'a' * 40}"
     shared = tmp_path / f"detect_{'b' * 40}"
-    for folder in (legacy, shared):
+    for folder in (alone, shared):
         folder.mkdir()
         for name in ours:
             (folder / name).write_text("")
-    (shared / "someone_else.nbi").write_text("")
-    (tmp_path / "other_module.f-1.py311.nbi").write_text("")
-    (tmp_path / "notes.warm").write_text("")
-    current = tmp_path / "kernels-current"
-    current.mkdir()
-    kernels._forget_old_builds(str(current))
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [current.name, "kept.txt", *(b.name for b in old[:kernels.KEPT_BUILDS]), shared.name,
-         "other_module.f-1.py311.nbi", "notes.warm"])
-    assert [p.name for p in shared.iterdir()] == ["someone_else.nbi"]
-    assert all((b / kernels.MARKER).exists() for b in old[:kernels.KEPT_BUILDS])
+    (shared / "someone_else.f-1.py311.nbi").write_text("")
+    kept = ["other_module.f-1.py311.nbi", "notes.warm", "kernels.cpython-311.pyc",
+            "sharp_features_kernels_notes.txt"]
+    for name in kept:
+        (tmp_path / name).write_text("")
+    (tmp_path / "detect_not_numbas").mkdir()
+    kernels._forget_stale_kernels(str(tmp_path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(kept + [shared.name, "detect_not_numbas"])
+    assert [p.name for p in shared.iterdir()] == ["someone_else.f-1.py311.nbi"]
 
 
 def test_without_a_python_executable_the_kernels_compile_in_the_process(monkeypatch):

@@ -23,11 +23,12 @@ That first compile runs in a child Python (:func:`_compile_in_child`), and
 this process then reads what it cached. numba's compiler is Python code
 that holds the GIL for seconds at a time, so compiled here it would stall
 the cancel poll and Blender's interface (measured: a 6.4 s gap between
-polls); waiting on a child holds nothing. Each build of the kernels
-caches into a folder of its own, named by the text of their sources and
-the numba and Python versions (:func:`_cache_folder`), since numba's own
-cache would miss a change in any file but a kernel's own; a marker in it
-says that the cache is warm, so that later runs start no child.
+polls); waiting on a child holds nothing. A marker in the cache folder,
+named by the text of the kernels' sources and the numba and Python
+versions (:func:`_warm_marker`), says that the cache is warm, so that
+later runs start no child. Where it is missing, the cache is first emptied
+of these kernels, since numba's own cache would keep a kernel whose file is
+unchanged even where a module it imports has changed.
 
 Why compiled: each stage is a few hundred small operations per point on a
 neighbourhood's k(k−1)/2 lines. numpy must spread that over dozens of
@@ -74,54 +75,50 @@ _KERNELS = "numba_kernels.py"
 #: ``sys.path`` and the extension's root before it.
 _CHILD = ("import json, os, sys; sys.path[:0] = json.loads(sys.argv[1]); "
           "from core.detect import kernels; "
-          "kernels._load_here(kernels._cache_folder(os.environ.get(kernels.CACHE_ENV, '').strip()))")
+          "kernels._load_here(os.environ.get(kernels.CACHE_ENV, '').strip())")
 #: A child that has not finished by then is stopped, and the compile is done here.
 CHILD_TIMEOUT = 900.0
 #: ``from .module import names`` and ``from . import modules``, at any
 #: indent: a pattern, not a parse, since this runs at every process's start
 #: (a parse of the kernels' 100 kB took 0.1 s).
 _RELATIVE_IMPORT = re.compile(r"^[ \t]*from[ \t]+\.(\w*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)", re.M)
-#: What releases before the build folders left in the cache folder: numba's
-#: files of these kernels (in numba's own folder for a source folder,
-#: ``detect_<sha1 of its path>``, or beside the sources) and the warm marker.
-_LEGACY_FILE = re.compile(r"^(?:(?:numba_kernels|numba_analysis|numba_eigen)\..+\.(?:nbi|nbc)"
-                          r"|sharp_features_kernels_[0-9a-f]{16}\.warm)$")
-_LEGACY_FOLDER = re.compile(r"^detect_[0-9a-f]{40}$")
-#: The file in a build's folder that says its cache is warm.
-MARKER = "kernels.warm"
-#: Builds of other sources or versions kept beside the current one: two
-#: Blender versions that share a user folder (``BLENDER_USER_RESOURCES``)
-#: keep theirs, and an upgrade's leftovers do not pile up.
-KEPT_BUILDS = 3
+#: The warm marker: ``sharp_features_kernels_<digest>.warm`` in the cache folder.
+_MARKER = re.compile(r"^sharp_features_kernels_[0-9a-f]{16}\.warm$")
+#: numba's files of these kernels (and a write's leftover temporary file),
+#: beside the sources or in numba's folder for their source folder
+#: (``detect_<sha1 of its path>``, :data:`_NUMBA_FOLDER`) in the cache folder.
+_NUMBA_FILE = re.compile(r"^(?:numba_kernels|numba_analysis|numba_eigen)\..+\.nb[ic](?:\.tmp\.[0-9a-f]{16})?$")
+_NUMBA_FOLDER = re.compile(r"^detect_[0-9a-f]{40}$")
 
 
 @lru_cache(maxsize=1)
 def _compiled():
     with _LOADING:
-        folder = _cache_folder(os.environ.get(CACHE_ENV, "").strip())
-        marker = None if folder is None else os.path.join(folder, MARKER)
+        cache_dir = os.environ.get(CACHE_ENV, "").strip()
+        marker = _warm_marker(cache_dir)
         cold = marker is not None and not os.path.exists(marker)
         if cold:
+            # numba would keep what it cached for a kernel whose own file is
+            # unchanged, even where a module it imports has changed.
+            _forget_stale_kernels(os.path.dirname(marker))
             _compile_in_child()
         try:
-            numba_kernels = _load_here(folder)
+            numba_kernels = _load_here(cache_dir)
         except Exception:  # no numba, numba refusing this numpy, or a failed compile
             return None
         if cold:
             try:
                 with open(marker, "w", encoding="utf-8") as out:
-                    out.write("the kernels' cache in this folder is warm\n")
+                    out.write("the kernels' cache beside this file is warm\n")
             except OSError:
                 pass  # the next run asks a child again; it then compiles nothing
-            _forget_old_builds(folder)
         return numba_kernels
 
 
-def _load_here(folder: str | None):
+def _load_here(cache_dir: str):
     """The kernels imported and run once in this process (a cache read, or
-    the compile itself where the cache is cold), cached in ``folder`` or,
-    where it is None, where numba caches by itself."""
-    numba_kernels = _import_kernels(folder or "")
+    the compile itself where the cache is cold)."""
+    numba_kernels = _import_kernels(cache_dir)
     _try_each(numba_kernels)
     return numba_kernels
 
@@ -133,11 +130,12 @@ def kernel_sources() -> list[str]:
     and compiles the jitted functions it calls into their callers), and
     this module, whose :func:`_try_each` fixes the kernels' signatures.
 
-    numba's own cache checks only the file a function is defined in: a
-    change of a constant in gauss_map.py, or of a helper in numba_eigen.py
+    numba's own cache checks only the file a function is defined in: after
+    a change of a constant in gauss_map.py, or of a helper in numba_eigen.py
     alone (an upgrade of the extension, whose cache in the user folder is
-    kept), would run the old machine code. So the build's folder is named
-    by all of these (:func:`_cache_folder`)."""
+    kept), it would run the old machine code. So the warm marker is named
+    by all of these (:func:`_warm_marker`), and a cold cache is emptied of
+    these kernels before they compile (:func:`_forget_stale_kernels`)."""
     todo, seen = [_KERNELS], []
     while todo:
         name = todo.pop()
@@ -152,16 +150,21 @@ def kernel_sources() -> list[str]:
     return sorted(set(seen) | {os.path.basename(__file__)})
 
 
-def _cache_folder(cache_dir: str) -> str | None:
-    """The folder numba caches this build of the kernels in:
-    ``kernels-<digest>`` in ``cache_dir`` (or, where none is given, in
-    ``__pycache__`` beside this module), the digest of the numba and Python
-    versions, the platform and the text of :func:`kernel_sources`, so that
-    changed sources compile into a fresh folder. None where numba is
-    missing, the sources are not on disk (imported from an archive: numba
-    caches nothing then) or the folder cannot be made or written: numba
-    then caches where it would by itself, and the kernels compile in this
-    process."""
+def _warm_marker(cache_dir: str) -> str | None:
+    """The path of the file that says the cache is warm for these kernels:
+    ``sharp_features_kernels_<digest>.warm`` in ``cache_dir`` (or, where none
+    is given, in ``__pycache__`` beside this module, where numba then
+    caches), the digest of the numba and Python versions, the platform and
+    the text of :func:`kernel_sources`. None where numba is missing, the
+    sources are not on disk (imported from an archive: numba caches nothing
+    then) or the folder cannot be made or written: the kernels then compile
+    in this process, as numba's own fallback folder is not ours to mark.
+
+    numba's own folder inside the cache folder is already 48 characters
+    long and its file names up to 69 (with a write's temporary suffix), so
+    the cache adds no folder of its own: on Windows, whose paths stop at
+    260 characters unless long paths are enabled, Blender's user folder
+    leaves room for a user name of about 30 characters as it is."""
     try:
         import numba  # the kernels' load imports it next in any case
     except Exception:  # not installed, or refusing this numpy
@@ -171,45 +174,37 @@ def _cache_folder(cache_dir: str) -> str | None:
         for name in kernel_sources():
             with open(os.path.join(_HERE, name), "rb") as source:
                 digest.update(name.encode() + b"\0" + source.read() + b"\0")
-    except (OSError, SyntaxError, ValueError):
+    except (OSError, UnicodeDecodeError):
         return None
-    root = cache_dir or os.path.join(_HERE, "__pycache__")
-    folder = os.path.join(root, f"kernels-{digest.hexdigest()[:16]}")
+    folder = cache_dir or os.path.join(_HERE, "__pycache__")
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError:
         return None
-    return folder if os.access(folder, os.W_OK) else None
+    if not os.access(folder, os.W_OK):
+        return None
+    return os.path.join(folder, f"sharp_features_kernels_{digest.hexdigest()[:16]}.warm")
 
 
-def _forget_old_builds(folder: str) -> None:
-    """Delete the builds beside ``folder`` beyond the newest
-    :data:`KEPT_BUILDS` (by their folders' modification time), and what
-    releases before the build folders left there (numba's files of these
-    kernels and their warm markers, by name only), once, when a new build
-    has just been compiled. Best effort: what cannot be read or removed
-    stays."""
-    import shutil
-
-    root, current = os.path.split(folder)
+def _forget_stale_kernels(folder: str) -> None:
+    """Delete what ``folder`` holds of these kernels from other sources or
+    versions: numba's files of them, beside it or in numba's folders in it,
+    and the warm markers, matched by name only (anything else stays, and
+    a folder of numba's stays where something else is in it), so that the
+    next load compiles every kernel afresh. Best effort: what cannot be
+    read or removed stays."""
     try:
-        names = os.listdir(root)
-        others = [os.path.join(root, name) for name in names
-                  if name.startswith("kernels-") and name != current
-                  and os.path.isdir(os.path.join(root, name))]
-        others.sort(key=os.path.getmtime, reverse=True)
+        names = os.listdir(folder)
     except OSError:
         return
-    for old in others[KEPT_BUILDS:]:
-        shutil.rmtree(old, ignore_errors=True)
     for name in names:
-        path = os.path.join(root, name)
-        if _LEGACY_FILE.match(name):
+        path = os.path.join(folder, name)
+        if _NUMBA_FILE.match(name) or _MARKER.match(name):
             _remove(path)
-        elif _LEGACY_FOLDER.match(name) and os.path.isdir(path):
+        elif _NUMBA_FOLDER.match(name) and os.path.isdir(path):
             try:
                 for inner in os.listdir(path):
-                    if _LEGACY_FILE.match(inner):
+                    if _NUMBA_FILE.match(inner):
                         _remove(os.path.join(path, inner))
                 os.rmdir(path)  # only where nothing else was in it
             except OSError:
