@@ -84,10 +84,8 @@ CHILD_TIMEOUT = 900.0
 _RELATIVE_IMPORT = re.compile(r"^[ \t]*from[ \t]+\.(\w*)[ \t]+import[ \t]+(\([^)]*\)|[^\n]*)", re.M)
 #: The warm marker: ``sharp_features_kernels_<digest>.warm`` in the cache folder.
 _MARKER = re.compile(r"^sharp_features_kernels_[0-9a-f]{16}\.warm$")
-#: numba's files of these kernels (and a write's leftover temporary file),
-#: beside the sources or in numba's folder for their source folder
-#: (``detect_<sha1 of its path>``, :data:`_NUMBA_FOLDER`) in the cache folder.
-_NUMBA_FILE = re.compile(r"^(?:numba_kernels|numba_analysis|numba_eigen)\..+\.nb[ic](?:\.tmp\.[0-9a-f]{16})?$")
+#: numba's folder for a source folder (``detect_<sha1 of its path>``) in a
+#: cache folder.
 _NUMBA_FOLDER = re.compile(r"^detect_[0-9a-f]{40}$")
 
 
@@ -195,16 +193,20 @@ def _forget_stale_kernels(folder: str) -> None:
     read or removed stays."""
     try:
         names = os.listdir(folder)
-    except OSError:
+        modules = "|".join(re.escape(name[:-3]) for name in kernel_sources())
+    except (OSError, UnicodeDecodeError):
         return
+    # numba's files of a module's functions, and a write's leftover
+    # temporary file: numba_eigen.largest-30.py311.1.nbc(.tmp.<16 hex>).
+    numba_file = re.compile(rf"^(?:{modules})\..+\.nb[ic](?:\.tmp\.[0-9a-f]{{16}})?$")
     for name in names:
         path = os.path.join(folder, name)
-        if _NUMBA_FILE.match(name) or _MARKER.match(name):
+        if numba_file.match(name) or _MARKER.match(name):
             _remove(path)
         elif _NUMBA_FOLDER.match(name) and os.path.isdir(path):
             try:
                 for inner in os.listdir(path):
-                    if _NUMBA_FILE.match(inner):
+                    if numba_file.match(inner):
                         _remove(os.path.join(path, inner))
                 os.rmdir(path)  # only where nothing else was in it
             except OSError:
