@@ -205,10 +205,13 @@ def nearest_with_wide(points: np.ndarray, k: int, wide: int, tree: cKDTree,
         wider = grid_rows(points, wide + 1, cell_size(reach[1], reach[0], wide + 1), from_tree,
                           tick, workers, dtype=np.int32)
         if wider is not None:
-            near = np.empty((len(points), k), dtype=np.int64)
-            for start in range(0, len(points), QUERY_CHUNK):
-                rows = np.arange(start, min(start + QUERY_CHUNK, len(points)))
-                near[rows] = _drop_self(wider[rows, :k + 1].astype(np.int64), rows)
+            # Each row has the point itself first (the cells certify that,
+            # and the tree's rows of distinct points agree), so the narrow
+            # rows are the next k columns; _drop_self only for any that don't.
+            near = wider[:, 1:k + 1].astype(np.int64)
+            odd = np.flatnonzero(wider[:, 0] != np.arange(len(points)))
+            if odd.size:
+                near[odd] = _drop_self(wider[odd, :k + 1].astype(np.int64), odd)
             return near, wider
     near = np.empty((len(points), k), dtype=np.int64)
     tree = as_tree(tree)

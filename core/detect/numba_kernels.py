@@ -360,46 +360,56 @@ def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start
     """The connected components of point b's valid lines under the graph
     joining lines whose |cos| >= limit: members[start[r]:start[r] +
     comp_size[r]] are component r's lines in line order, edge_count[r] its
-    edges (a clique has s(s-1)/2). along (4, n): work space."""
+    edges (a clique has s(s-1)/2). along (4, n): work space.
+
+    parent[t] is line t's component so far, labelled by its smallest line;
+    a row's edges are only counted, in a vectorised pass, and walked one by
+    one only where one of them leaves the row's component (about 40 rows
+    of 190 on a noisy cloud, against every edge of every row). Each pass
+    runs over slices that start at 0, since a loop from s + 1 indexes with
+    a value numba cannot prove non-negative and is not vectorised (a count
+    over range(s + 1, n) took twice as long as over the slice)."""
     n = valid.shape[1]
     lx, ly, lz, cos = along[0], along[1], along[2], along[3]
+    row = valid[b]
     for t in range(n):
         parent[t] = t
         edges[t] = 0
         comp_size[t] = 0
         lx[t], ly[t], lz[t] = lines[b, t, 0], lines[b, t, 1], lines[b, t, 2]
     for s in range(n):
-        if not valid[b, s]:
+        if not row[s]:
             continue
-        # The row's cosines in a loop of their own, which is vectorised.
         x, y, z = lx[s], ly[s], lz[s]
         rx, ry, rz, rc = lx[s + 1:], ly[s + 1:], lz[s + 1:], cos[s + 1:]
         for j in range(rc.shape[0]):
             rc[j] = abs(x * rx[j] + y * ry[j] + z * rz[j])
-        # The row's edges first, by selects (whether a pair is within σ is
-        # data, and a mispredicted branch per pair cost more than the pair),
-        # then the unions along them alone.
-        row = valid[b]
-        ends = fill  # work space here: fill is set afresh below
+        rs = parent[s]
+        rv, rp = row[s + 1:], parent[s + 1:]
         e = 0
-        for t in range(s + 1, n):
-            ends[e] = t
-            e += (cos[t] >= limit) & row[t]
+        apart = 0
+        for j in range(rc.shape[0]):
+            near = (rc[j] >= limit) & rv[j]
+            e += near
+            apart += near & (rp[j] != rs)
         edges[s] = e
-        rs = _find(parent, s)
-        for q in range(e):
-            rt = _find(parent, ends[q])
-            if rs != rt:
-                # The smaller index is the root, as before: a component's
-                # root is its smallest line either way.
-                if rs < rt:
-                    parent[rt] = rs
-                else:
-                    parent[rs] = rt
-                    rs = rt
+        if not apart:
+            continue
+        for j in range(rc.shape[0]):
+            if (rc[j] >= limit) & rv[j]:
+                p = rp[j]
+                if p != rs:
+                    # The two components become one, labelled by the smaller
+                    # label; every line of the larger one lies at or after it.
+                    lo, hi = (p, rs) if p < rs else (rs, p)
+                    tail = parent[hi:]
+                    for u in range(tail.shape[0]):
+                        v = tail[u]
+                        tail[u] = lo if v == hi else v
+                    rs = lo
     for t in range(n):
-        if valid[b, t]:
-            comp_of[t] = _find(parent, t)
+        if row[t]:
+            comp_of[t] = parent[t]
             comp_size[comp_of[t]] += 1
     total = 0
     for t in range(n):
@@ -410,7 +420,7 @@ def _components(lines, valid, b, limit, parent, edges, comp_size, comp_of, start
     for t in range(n):
         edge_count[t] = 0
     for t in range(n):
-        if valid[b, t]:
+        if row[t]:
             r = comp_of[t]
             members[fill[r]] = t
             fill[r] += 1
@@ -651,6 +661,48 @@ def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
 
 
 @njit
+def _sorted_nearest(cand_d, cand_j, count, keep, worst, bins, sorted_d, sorted_j):
+    """sorted_d/sorted_j[:keep]: the keep smallest of the squared distances
+    cand_d[:count] (all below ``worst``) with their cand_j, ascending,
+    equal distances in scan order (count >= keep). A counting sort by
+    squared distance, which a surface spreads evenly over its bins (the
+    area within r grows as r²), then an insertion sort of the few that
+    share a bin; bins past the one holding the keep-th are left out. An
+    insertion of every candidate into the kept rows, as before, took three
+    quarters of a 62-wide row's time. bins (count + 1,): work space."""
+    scale = count / worst
+    for b in range(count + 1):
+        bins[b] = 0
+    for a in range(count):
+        bins[min(int(cand_d[a] * scale), count - 1) + 1] += 1
+    for b in range(count):
+        bins[b + 1] += bins[b]
+    last = 0
+    while bins[last + 1] < keep:
+        last += 1
+    limit = bins[last + 1]
+    for a in range(count):
+        b = min(int(cand_d[a] * scale), count - 1)
+        if b <= last:
+            t = bins[b]
+            sorted_d[t] = cand_d[a]
+            sorted_j[t] = cand_j[a]
+            bins[b] = t + 1
+    for a in range(1, limit):
+        d = sorted_d[a]
+        if sorted_d[a - 1] <= d:
+            continue
+        j = sorted_j[a]
+        t = a
+        while t > 0 and sorted_d[t - 1] > d:
+            sorted_d[t] = sorted_d[t - 1]
+            sorted_j[t] = sorted_j[t - 1]
+            t -= 1
+        sorted_d[t] = d
+        sorted_j[t] = j
+
+
+@njit
 def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims, ring_x,
                  ring_y, points, rows, at, width, skip, most, out, failed):
     """For each point q = rows[r] of ``points`` (N, 3): out[at[r]] (width - skip,)
@@ -664,9 +716,7 @@ def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims
     side and cells per axis; cell_z, cell_start: each
     occupied cell's z and first row in ``cells`` (one more start at the
     end); column_start: each (x, y) column's first occupied cell; ring_x,
-    ring_y: the (x, y) offsets of the columns within each reach, nearest
-    first, so that near candidates come first and most later ones fail the
-    comparison with the current farthest.
+    ring_y: the (x, y) offsets of the columns within each reach.
 
     A row is certified when its width + 1 nearest candidates all lie closer
     than the searched block's nearest face (no point outside the block can
@@ -674,11 +724,15 @@ def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims
     width + 1 distances are within 1e-12 of each other (with ties the
     order is the tree's business). Reaches 1, 2, 3 cells are tried; a
     point with more than ``most`` candidates fails instead (a cluster far
-    denser than the cells are sized for)."""
+    denser than the cells are sized for). The candidates within the face
+    are gathered, then the width + 1 nearest sorted (_sorted_nearest)."""
     nx, ny = dims[0], dims[1]
     keep = width + 1
-    best_d = np.empty(keep)
-    best_j = np.empty(keep, dtype=np.int64)
+    cand_d = np.empty(most)
+    cand_j = np.empty(most, dtype=np.int64)
+    sorted_d = np.empty(most)
+    sorted_j = np.empty(most, dtype=np.int64)
+    bins = np.empty(most + 1, dtype=np.int64)
     for r in range(len(rows)):
         q = rows[r]
         x, y, z = points[q, 0], points[q, 1], points[q, 2]
@@ -706,46 +760,39 @@ def grid_nearest(cells, order, cell_z, cell_start, column_start, low, size, dims
                 while c < end and cell_z[c] < cz - reach:
                     c += 1
                 while c < end and cell_z[c] <= cz + reach:
-                    scanned += cell_start[c + 1] - cell_start[c]
-                    for j in range(cell_start[c], cell_start[c + 1]):
+                    first, stop = cell_start[c], cell_start[c + 1]
+                    scanned += stop - first
+                    if scanned > most:
+                        # count <= scanned: the buffers cannot overflow.
+                        break
+                    for j in range(first, stop):
                         dx = cells[j, 0] - x
                         dy = cells[j, 1] - y
                         dz = cells[j, 2] - z
                         d = dx * dx + dy * dy + dz * dz
-                        if d >= worst:
-                            continue
-                        if count < keep:
-                            t = count
-                            count += 1
-                        else:
-                            t = keep - 1
-                        while t > 0 and best_d[t - 1] > d:
-                            best_d[t] = best_d[t - 1]
-                            best_j[t] = best_j[t - 1]
-                            t -= 1
-                        best_d[t] = d
-                        best_j[t] = j
-                        if count == keep:
-                            worst = best_d[keep - 1]
+                        cand_d[count] = d
+                        cand_j[count] = j
+                        count += d < worst
                     c += 1
                 if scanned > most:
                     break
             if scanned > most:
                 break
-            if count == keep:
+            if count >= keep:
+                _sorted_nearest(cand_d, cand_j, count, keep, worst, bins, sorted_d, sorted_j)
                 certified = True
                 break
         if certified:
-            certified = order[best_j[0]] == q and best_d[1] > 0.0
+            certified = order[sorted_j[0]] == q and sorted_d[1] > 0.0
         if certified:
             for t in range(1, keep):
-                if best_d[t] - best_d[t - 1] <= 1e-12 * best_d[t]:
+                if sorted_d[t] - sorted_d[t - 1] <= 1e-12 * sorted_d[t]:
                     certified = False
                     break
         failed[at[r]] = not certified
         if certified:
             for t in range(skip, width):
-                out[at[r], t - skip] = order[best_j[t]]
+                out[at[r], t - skip] = order[sorted_j[t]]
 
 
 @njit
