@@ -16,7 +16,12 @@ from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
 from core.detect.flatness import line_deviation
-from core.detect.gauss_map import pair_indices, triangle_lines, unit_arccos
+from core.detect.gauss_map import (
+    compiled_triangle_lines,
+    pair_indices,
+    triangle_lines,
+    unit_arccos,
+)
 from core.detect.neighbourhoods import nearest_neighbours, normalised_frame
 from core.evaluation import shapes
 from testdata import noisy_sheets, random_line_sets, scipy_clusters
@@ -63,6 +68,10 @@ def test_the_kernels_gauss_map_lines_equal_the_numpy_lines_exactly(k):
             compiled_lines(points, centre, rows[row], k, 0.17, got_lines, got_valid)
             assert (got_valid == valid[row]).all()
             assert (got_lines == lines[row]).all()
+        # ... and so are the whole block's, as the classification asks for them.
+        block_lines, block_valid = compiled_triangle_lines(kernels.load(), points, which, rows, k,
+                                                           0.17)
+        assert (block_valid == valid).all() and (block_lines == lines).all()
     assert not valid[::5].all()
 
 

@@ -30,7 +30,7 @@ from .analysis import (
 )
 from .clustering import cluster_lines
 from .flatness import flat_points, is_flat
-from .gauss_map import pair_indices, triangle_lines
+from .gauss_map import compiled_triangle_lines, pair_indices, triangle_lines
 from .parameters import Parameters
 
 #: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point):
@@ -122,7 +122,12 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
         if not todo.size or flat_only:
             return
         nbr, centres = nbr[todo], centres[todo]
-        lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
+        lines, valid = compiled_triangle_lines(compiled, points, centres, nbr, k,
+                                               params.min_triangle_sine)
+    elif compiled is not None:
+        # The refinement's tests: no flatness test, every point clustered.
+        lines, valid = compiled_triangle_lines(compiled, points, centres, nbr, k,
+                                               params.min_triangle_sine)
     else:
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         if flatness is not None:

@@ -80,6 +80,22 @@ def triangle_lines(points: np.ndarray, centres: np.ndarray, neighbours: np.ndarr
     return lines, valid
 
 
+def compiled_triangle_lines(compiled, points: np.ndarray, centres: np.ndarray,
+                            neighbours: np.ndarray, k: int,
+                            min_sine: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`triangle_lines` by the compiled kernel ``compiled``
+    (core/detect/kernels.py; numba_kernels.triangle_lines): the same
+    operations in the same order, so the same lines and flags."""
+    n = k * (k - 1) // 2
+    lines = np.empty((len(centres), n, 3))
+    valid = np.empty((len(centres), n), dtype=np.bool_)
+    compiled.triangle_lines(np.ascontiguousarray(points, dtype=np.float64),
+                            np.ascontiguousarray(centres, dtype=np.int64),
+                            np.ascontiguousarray(neighbours[:, :k], dtype=np.int64), k,
+                            float(min_sine), lines, valid)
+    return lines, valid
+
+
 def unit_arccos(cos: np.ndarray) -> np.ndarray:
     """arccos (radians) of cosines in [0, 1], any shape, by Cephes' acos:
     2·asin(√((1 − c)/2)) above 1/2, π/2 − asin(c) below, with asin from

@@ -270,6 +270,7 @@ def _try_each(k) -> None:
     nbr = np.array([[1, 2, 3]], dtype=np.int64)
     k.deviation(points, centres, nbr, 3, 0.17, np.empty(1))
     k.flat_flags(points, centres, nbr, 3, 0.17, 0.2, np.empty(1, dtype=bool))
+    k.triangle_lines(points, centres, nbr, 3, 0.17, np.empty((1, 3, 3)), np.empty((1, 3), dtype=bool))
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))

@@ -62,6 +62,17 @@ def _lines(points, centre, nbr, k, min_sine, lines, valid):
 
 
 @njit
+def triangle_lines(points, centres, neighbours, k, min_sine, lines, valid):
+    """lines[b] (n, 3) and valid[b] (n,), n = k(k-1)/2: the Gauss-map lines
+    of point centres[b] over its k nearest ``neighbours[b, :k]``, the values
+    of gauss_map.triangle_lines (the numpy form took a tenth of the
+    clustering's time on noisy clouds, where a few per cent of the points
+    are not flat and get clustered)."""
+    for b in range(len(centres)):
+        _lines(points, centres[b], neighbours[b], k, min_sine, lines[b], valid[b])
+
+
+@njit
 def _select(a, count, kth):
     """a[:count] partly reordered so that a[kth] is the value a full sort
     would put there (Hoare's quickselect): the median without a sort."""
