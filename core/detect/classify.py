@@ -112,20 +112,17 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     nbr = neighbours[centres, :k]
     todo = np.arange(len(centres))
     compiled = kernels.load(progress.tick)
-    if flatness is not None and compiled is not None:
-        # Compiled, the flatness test needs no line arrays: they are built
-        # below for the few points that are not flat.
-        level_flat = flat_points(compiled, points, centres, nbr, k, params.min_triangle_sine,
-                                 flatness)
-        flat[sel] = level_flat
-        todo = np.flatnonzero(~level_flat)
-        if not todo.size or flat_only:
-            return
-        nbr, centres = nbr[todo], centres[todo]
-        lines, valid = compiled_triangle_lines(compiled, points, centres, nbr, k,
-                                               params.min_triangle_sine)
-    elif compiled is not None:
-        # The refinement's tests: no flatness test, every point clustered.
+    if compiled is not None:
+        if flatness is not None:
+            # Compiled, the flatness test needs no line arrays: they are
+            # built below for the few points that are not flat.
+            level_flat = flat_points(compiled, points, centres, nbr, k,
+                                     params.min_triangle_sine, flatness)
+            flat[sel] = level_flat
+            todo = np.flatnonzero(~level_flat)
+            if not todo.size or flat_only:
+                return
+            nbr, centres = nbr[todo], centres[todo]
         lines, valid = compiled_triangle_lines(compiled, points, centres, nbr, k,
                                                params.min_triangle_sine)
     else:
