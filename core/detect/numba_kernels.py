@@ -40,10 +40,13 @@ def _lines(points, centre, nbr, k, min_sine, lines, valid):
     start = 0
     for i in range(k):
         xi, yi, zi, li = ox[i], oy[i], oz[i], la[i]
-        # No branch in the row: each value is computed and then selected,
-        # so that the loop compiles to vector instructions (the same
-        # operations on the same operands, so the same bits; a quarter of
-        # the flatness kernel's time).
+        # No branch in the row: each value is computed and then selected
+        # (the same operations on the same operands, so the same bits).
+        # The loop is still not vectorised (its assembly has no packed
+        # division or root: the rows are 1 to k - 1 long, indexed from
+        # i + 1, and written into (n, 3) rows). A structure-of-arrays form
+        # over slices is, and was 15 % faster on the lines alone, about
+        # 0.2 s at 1M points; not done (docs/results.md, Speed).
         for j in range(i + 1, k):
             t = start + j - i - 1
             nx = yi * oz[j] - zi * oy[j]
