@@ -1,7 +1,26 @@
-"""``python -m core``: the detector's command line (see core/cli.py)."""
+"""``python -m core``: the detector's command line (see core/cli.py).
 
+Once the command is done, the process ends without tearing the interpreter
+down: that teardown (the last garbage collection over numba's objects,
+the kernels' machine code unloaded) took 0.15 to 0.35 s after every run,
+measured on 100k points, which a batch of many clouds pays per cloud. The
+output files are closed by then; the standard streams are flushed here.
+Where another thread still works (the kernels' load, on a run that ended
+before it needed them), the exit is the normal one, which waits for it.
+"""
+
+import os
 import sys
+import threading
 
 from .cli import main
 
-sys.exit(main())
+code = main()
+try:
+    sys.stdout.flush()
+    sys.stderr.flush()
+except (OSError, ValueError):  # a closed pipe: the normal exit reports nothing either
+    sys.exit(code)
+if threading.active_count() == 1:
+    os._exit(code)
+sys.exit(code)
