@@ -24,6 +24,11 @@ def _reason(exc: BaseException) -> str:
 def load_detector():
     """(detect, Cancelled, typical_spacing) from core, or CoreUnavailable."""
     try:
+        # The detector imports scipy at its first kd-tree only (most clouds
+        # need none): imported here, a broken scipy is found before a run.
+        import scipy.sparse.csgraph  # noqa: F401
+        import scipy.spatial  # noqa: F401
+
         from ..core.detect.detector import Cancelled, detect
         from ..core.detect.neighbourhoods import typical_spacing
     except ImportError as exc:

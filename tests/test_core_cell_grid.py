@@ -4,6 +4,8 @@ where ties send rows to the tree, and on the shapes that a uniform grid
 handles worst."""
 
 import importlib.util
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from core.detect.neighbourhoods import (
     normalised_frame,
 )
 from core.evaluation import shapes
+from testdata import REPO
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
                                 reason="numba is not installed (the tree answers alone)")
@@ -157,7 +160,7 @@ def test_the_sample_from_cells_and_a_run_that_never_builds_a_tree(monkeypatch):
         builds.append(len(points))
         return cKDTree(points, *args, **kwargs)
 
-    monkeypatch.setattr(detector, "cKDTree", counted)
+    monkeypatch.setattr(detector, "kd_tree", counted)
     found = detect(noisy, Parameters())
     assert builds == []
     detect(exact, Parameters())
@@ -166,3 +169,15 @@ def test_the_sample_from_cells_and_a_run_that_never_builds_a_tree(monkeypatch):
     monkeypatch.setattr(neighbourhoods, "grid_rows", lambda *args, **kwargs: None)
     assert np.array_equal(detect(noisy, Parameters()).is_feature, found.is_feature)
     assert builds == [len(exact), len(noisy)]  # this time the tree answered
+
+
+def test_the_detector_imports_scipy_spatial_only_for_a_tree():
+    """Where the cells answer every query, the command line's start does not
+    pay for importing scipy.spatial (0.12 s): the detector imports it at
+    its first kd-tree."""
+    script = ("import sys; import core.detect.detector; "
+              "print('scipy.spatial' in sys.modules, 'scipy.sparse' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=REPO)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["False", "False"]

@@ -23,8 +23,6 @@ from __future__ import annotations
 from typing import Callable, Optional
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from . import kernels
 from .gauss_map import COSINE_SLACK, line_distances
@@ -173,6 +171,10 @@ def threshold_components(rep, owner, slot, first, groups, sigma,
         pieces.append((first[pb + start] + pi, first[pb + start] + pj))
     ia = np.concatenate([p[0] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
     ja = np.concatenate([p[1] for p in pieces]) if pieces else np.zeros(0, dtype=np.int64)
+    # Imported here: only this numpy path needs scipy.sparse (0.07 s of a start).
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     graph = coo_matrix((np.ones(len(ia), dtype=np.int8), (ia, ja)), shape=(U, U)).tocsr()
     _, component = connected_components(graph, directed=False)
     # A component whose every pair is within σ (a clique of the graph) is one

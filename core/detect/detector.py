@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..memory import check_fits
 from ..progress import Cancelled, Progress
@@ -28,6 +27,7 @@ from .folds import SHEET_RANK, fold_points
 from .gap_fill import MIN_SUPPORT, fill_gaps, fills
 from .neighbourhoods import (
     LazyTree,
+    kd_tree,
     local_spacing,
     nearest_neighbours,
     nearest_with_wide,
@@ -187,7 +187,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # projecting onto the local planes removes it across the surface.
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
                                         workers=workers, neighbours=neighbours)
-        tree = LazyTree(frame, lambda points: prog.call(cKDTree, points))
+        tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
         nu = measured(frame, neighbours)
@@ -273,7 +273,7 @@ def detect(points, params: Parameters = Parameters(),
     frame = normalised_frame(p)
     # Built only if a query needs it: on a cloud that is not exact the cells
     # answer them all (core/detect/cell_grid.py).
-    tree = LazyTree(frame, lambda points: prog.call(cKDTree, points))
+    tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
     nominal = params.levels()
     fold_k = min(params.fold_k, n - 1)
     # The exactness test and the first noise floor need the sample's rows

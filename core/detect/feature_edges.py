@@ -17,9 +17,9 @@ Arrays in, arrays out; positions in any unit (every test is scale-free).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .analysis import KIND_EDGE
+from .neighbourhoods import kd_tree
 
 #: An edge may deviate this much from the feature's tangent (degrees). A
 #: quad grid's diagonal across a band deviates 45°, a triangulated strip's
@@ -56,7 +56,7 @@ def feature_tangents(points: np.ndarray, is_feature: np.ndarray, kind: np.ndarra
     # spacing away) and the edge points' neighbourhoods. A slider of live
     # tuning waits for this on every step (docs/results.md, Live tuning).
     k = min(len(feat), 16)
-    dist, idx = cKDTree(fp).query(fp, k=k, workers=-1)
+    dist, idx = kd_tree(fp).query(fp, k=k, workers=-1)
     spacing = float(np.median(dist[:, 1]))
     if spacing <= 0:
         return tangents

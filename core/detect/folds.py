@@ -50,14 +50,16 @@ anyway.
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..threads import for_each_block
 from . import kernels
 from .neighbourhoods import as_tree, tree_order
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6

@@ -7,13 +7,15 @@ never queries again.
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..threads import worker_count
 from .cell_grid import cell_size, grid_rows
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 
 def normalised_frame(points: np.ndarray) -> np.ndarray:
@@ -93,6 +95,15 @@ def tree_order(tree: cKDTree, query: np.ndarray) -> Optional[np.ndarray]:
     return None
 
 
+def kd_tree(points: np.ndarray) -> cKDTree:
+    """scipy's cKDTree of ``points`` (N, 3). scipy.spatial is imported here,
+    at the first tree, not with the detector: on a cloud that is not exact
+    the cells answer every query and no tree is built (none on the 100k
+    bench clouds), and the import was 0.12 s of a command line's start."""
+    from scipy.spatial import cKDTree
+    return cKDTree(points)
+
+
 class LazyTree:
     """The kd-tree of ``points``, built by ``build(points)`` on first use.
 
@@ -102,8 +113,8 @@ class LazyTree:
     heard while a large tree is built.
     """
 
-    def __init__(self, points: np.ndarray, build: Callable = cKDTree):
-        self._points, self._build, self._tree = points, build, None
+    def __init__(self, points: np.ndarray, build: Callable = None):
+        self._points, self._build, self._tree = points, build or kd_tree, None
 
     @property
     def built(self) -> bool:
@@ -290,5 +301,5 @@ def typical_spacing(points: np.ndarray, ring: int = 12, sample: int = 20000,
     if len(p) <= ring:
         return 0.0
     probe = p[:: max(1, len(p) // sample)]
-    d, _ = cKDTree(p).query(probe, k=ring + 1, workers=worker_count(workers))
+    d, _ = kd_tree(p).query(probe, k=ring + 1, workers=worker_count(workers))
     return float(np.median(d[:, ring]) * np.sqrt(np.pi / ring))

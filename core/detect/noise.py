@@ -34,14 +34,18 @@ neighbours are spread over a wider disc (:func:`choose_stride`).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..threads import for_each_block
 from . import kernels
 from .flatness import line_deviation
 from .gauss_map import pair_indices, triangle_lines
 from .neighbourhoods import strided_neighbours
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 #: The most projections onto the local planes. Each removes most of the noise
 #: left across the surface, but also some of the curvature, which it cannot

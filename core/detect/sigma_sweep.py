@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.cluster.hierarchy import linkage
 
 from ..progress import Progress
 from ..threads import for_each_block
@@ -110,6 +109,8 @@ def _dendrograms(lines, valid, low, centre, high, progress):
                                     float(low), float(centre), float(high), base[r], mid[r],
                                     mx[r], my[r], mh[r], count[r], first[r])
         return base, mid, mx, my, mh, count, first
+    from scipy.cluster.hierarchy import linkage  # this numpy path alone needs it
+
     dist = line_distances(lines, valid)
     for b in range(B):
         progress.tick()
