@@ -1,5 +1,6 @@
 """The public API (detect, progress, cancel) and the command line."""
 
+import os
 import subprocess
 import sys
 from itertools import pairwise
@@ -269,3 +270,25 @@ def test_cli_threads_flag_gives_the_same_result_and_refuses_a_bad_count(tmp_path
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1 and "--threads" in lines[0], proc.stderr
         assert not (tmp_path / "bad.txt").exists()
+
+
+def test_the_command_line_runs_exit_handlers_and_keeps_its_exit_codes(cube, tmp_path):
+    """``python -m core`` skips the interpreter's teardown, not its exit
+    handlers: bench/child_peak.py's peak memory (bench/speed.py's MiB
+    column) still prints, the output is whole, and a user error still
+    exits with 2."""
+    points, _ = cube
+    src, out = tmp_path / "cube.xyz", tmp_path / "flags.npy"
+    write_points(str(src), points)
+    peak = [sys.executable, f"{REPO}/bench/child_peak.py", "-m", "core", "detect"]
+    env = dict(os.environ, PYTHONPATH=REPO)  # as bench/speed.py runs it
+    proc = subprocess.run([*peak, str(src), "--out", str(out)], cwd=REPO, capture_output=True,
+                          text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    kib = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("PEAK_KIB ")]
+    assert len(kib) == 1 and kib[0] > 20 * 1024  # numpy and the detector alone hold more
+    assert "features" in proc.stderr
+    assert np.array_equal(np.load(out), detect(points).is_feature)
+    proc = subprocess.run([*peak, str(tmp_path / "missing.xyz"), "--out", str(out)], cwd=REPO,
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 2 and "PEAK_KIB" in proc.stderr and "no such file" in proc.stderr
