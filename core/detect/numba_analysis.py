@@ -10,16 +10,19 @@ clouds the refinement runs it on blocks of 50 to 3,000 points at a time,
 where those passes cost more than their arithmetic and keep a second core
 waiting (docs/results.md, Speed).
 
-Sums and 3×3 eigen-solvers run in another order here than in numpy (numpy
-sums pairwise, and LAPACK is reached through scipy in numba), so the values
-differ in their last bits; the tests compare the flags, kinds and angles of
-both paths on random and real neighbourhoods.
+Sums run in another order here than in numpy (numpy sums pairwise), and
+the 3×3 eigenvectors come from Jacobi rotations (core/detect/numba_eigen.py),
+not from LAPACK as numpy's do, so the values differ in their last bits; the
+tests compare the flags, kinds and angles of both paths on random and real
+neighbourhoods.
 """
 
 import math
 
 import numba
 import numpy as np
+
+from .numba_eigen import smallest, symmetric_eigen
 
 njit = numba.njit(nogil=True, cache=True, error_model="numpy")
 
@@ -47,13 +50,24 @@ def _add_outer(t, x, y, z):
 
 
 @njit
-def _eigenvectors(t):
-    """The eigenvectors (columns, ascending eigenvalues) of the symmetric
-    3×3 t whose upper triangle _add_outer filled: one call site of LAPACK,
-    which numba compiles once."""
+def _eigenvector(t, v, top):
+    """Column ``v[:, c]`` is then the unit eigenvector of the symmetric 3×3
+    ``t`` (whose upper triangle _add_outer filled; diagonalised in place)
+    with the largest eigenvalue (``top``) or the smallest: returns c.
+    Jacobi rotations (core/detect/numba_eigen.py), not numba's LAPACK eigh,
+    which allocates and calls LAPACK for each 3×3: 40 % of this analysis's
+    time (docs/results.md, Speed)."""
     t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
-    _, vec = np.linalg.eigh(t)
-    return vec
+    symmetric_eigen(t, v)
+    if not top:
+        return smallest(t)
+    # The last of equal ones, as LAPACK's ascending order leaves a diagonal
+    # matrix's: an empty cluster's zero tensor gives (0, 0, 1) either way.
+    best = 2
+    for i in (1, 0):
+        if t[i, i] > t[best, best]:
+            best = i
+    return best
 
 
 @njit
@@ -61,11 +75,12 @@ def _principal_axis(lines, labels, valid, label, out):
     """out = the principal axis of the lines labelled ``label``
     (flatness.principal_axes with 0/1 weights)."""
     t = np.zeros((3, 3))
+    v = np.empty((3, 3))
     for s in range(lines.shape[0]):
         if valid[s] and labels[s] == label:
             _add_outer(t, lines[s, 0], lines[s, 1], lines[s, 2])
-    vec = _eigenvectors(t)
-    out[0], out[1], out[2] = vec[0, 2], vec[1, 2], vec[2, 2]
+    c = _eigenvector(t, v, True)
+    out[0], out[1], out[2] = v[0, c], v[1, c], v[2, c]
 
 
 @njit
@@ -75,7 +90,7 @@ def _face_planes(offsets, votes, faces, member, normal, offset, usable, every=Tr
     n·x = offset through them, usable (m,) faces with three neighbours.
     Without ``every``, the planes of columns that are no face are not
     fitted (their normal and offset are left as they were): nothing reads
-    them then, and each fit is a LAPACK call."""
+    them then, and each fit is an eigen-solve."""
     k, m = votes.shape
     for c in range(m):
         if not (every or faces[c]):
@@ -95,11 +110,12 @@ def _face_planes(offsets, votes, faces, member, normal, offset, usable, every=Tr
         d = max(count, 1.0)
         cx, cy, cz = cx / d, cy / d, cz / d
         cov = np.zeros((3, 3))
+        vec = np.empty((3, 3))
         for a in range(k):
             if member[a, c]:
                 _add_outer(cov, offsets[a, 0] - cx, offsets[a, 1] - cy, offsets[a, 2] - cz)
-        vec = _eigenvectors(cov)
-        normal[c, 0], normal[c, 1], normal[c, 2] = vec[0, 0], vec[1, 0], vec[2, 0]
+        low = _eigenvector(cov, vec, False)
+        normal[c, 0], normal[c, 1], normal[c, 2] = vec[0, low], vec[1, low], vec[2, low]
         offset[c] = normal[c, 0] * cx + normal[c, 1] * cy + normal[c, 2] * cz
         usable[c] = faces[c] and count >= 3
 

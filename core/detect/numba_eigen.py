@@ -1,8 +1,10 @@
 """The eigenvectors of a symmetric 3×3 matrix by cyclic Jacobi rotations,
 for the compiled kernels (core/detect/numba_kernels.py): the principal axis
-of a neighbourhood's Gauss-map lines in the flatness test (§3, "Flatness"),
-and the normal of a neighbourhood's least-squares plane in the denoising
-projection (core/detect/noise.py) and the fold test (core/detect/folds.py).
+of a neighbourhood's Gauss-map lines in the flatness test (§3, "Flatness")
+and of each cluster's lines in the cluster analysis (§3, "Analysis";
+core/detect/numba_analysis.py), and the normal of a least-squares plane:
+a face's in that analysis, a neighbourhood's in the denoising projection
+(core/detect/noise.py) and the fold test (core/detect/folds.py).
 
 Why not numba's ``np.linalg.eigh``: for a 3×3 matrix it allocates its
 result and work arrays and calls LAPACK, which took 60 % of the flatness
