@@ -39,10 +39,11 @@ def detect(points, params: Parameters = Parameters(), progress=None, cancel=None
 
 
 def _detector(cancel):
-    """core.detect.detector.detect. Its first import (scipy.spatial among
-    others: 0.3 to 0.5 s on a 2-core machine) runs on a helper thread while
-    ``cancel`` is polled, so that the 0.2 s cancel promise holds from the
-    first call of a process on (docs/results.md, Speed)."""
+    """core.detect.detector.detect. Its first import (0.07 s on a 2-core
+    machine since scipy waits for the first kd-tree; 0.3 to 0.5 s before)
+    runs on a helper thread while ``cancel`` is polled, so that the 0.2 s
+    cancel promise holds from the first call of a process on
+    (docs/results.md, Speed)."""
     name = __name__ + ".detect.detector"
     if cancel is not None and name not in sys.modules:
         from .progress import Progress

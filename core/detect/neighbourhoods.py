@@ -113,7 +113,7 @@ class LazyTree:
     heard while a large tree is built.
     """
 
-    def __init__(self, points: np.ndarray, build: Callable = None):
+    def __init__(self, points: np.ndarray, build: Optional[Callable] = None):
         self._points, self._build, self._tree = points, build or kd_tree, None
 
     @property
