@@ -246,6 +246,47 @@ def test_exact_clouds_are_told_from_noisy_ones():
     assert share(hole.astype(np.float32).astype(np.float64) + 1000.0) >= 0.5
 
 
+def test_the_exactness_decision_from_half_the_sample_is_the_medians(monkeypatch):
+    """noise.is_exact stops once half the sample agrees (issue 18); its
+    answer is exact_share's median against the threshold, on exact, noisy
+    and mixed clouds and at every threshold, and on a noisy cloud it reads
+    just over half of the sample."""
+    from core.detect import noise
+    from core.detect.neighbourhoods import normalised_frame
+    d = Parameters()
+    hole, _ = shapes.cube_with_hole()
+    noisy = shapes.jitter(hole, 0.4, seed=1)
+    rng = np.random.default_rng(0)
+    clouds = [hole, noisy, shapes.sphere_patch(3000)[0]]
+    for exact_part in (0.45, 0.5, 0.55):  # mixed, shuffled: the first half disagrees
+        take = rng.random(len(hole)) < exact_part
+        mixed = np.where(take[:, None], hole, noisy + [0.0, 0.0, 50.0])
+        clouds.append(mixed[rng.permutation(len(mixed))])
+    read = []
+    real = noise._repeated_shares
+
+    def counted(points, sample, *args, **kwargs):
+        read.append(len(sample))
+        return real(points, sample, *args, **kwargs)
+
+    monkeypatch.setattr(noise, "_repeated_shares", counted)
+    angle = np.radians(d.exact_line_deg)
+    for points in clouds:
+        frame = normalised_frame(points)
+        nbr = nearest_neighbours(frame, d.k)
+        median = noise.exact_share(frame, nbr, d.k, d.min_triangle_sine, angle)
+        for threshold in (0.0, 0.1, 0.2, median, 0.5, 0.9, 1.0):
+            read.clear()
+            got = noise.is_exact(frame, nbr, d.k, d.min_triangle_sine, angle, threshold)
+            assert got == (median >= threshold), (len(points), threshold, median)
+    everyone = len(noise.noise_sample(len(noisy))[::2])
+    frame = normalised_frame(noisy)
+    read.clear()
+    assert not noise.is_exact(frame, nearest_neighbours(frame, d.k), d.k, d.min_triangle_sine,
+                              angle, d.exact_line_share)
+    assert read == [everyone // 2 + 1]
+
+
 def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():
     """The detector hands its kNN to the projection instead of a second
     kd-tree query (issue 18): the moved points must be the same to the bit,

@@ -35,7 +35,7 @@ from .neighbourhoods import (
     normalised_frame,
     strided_neighbours,
 )
-from .noise import DENOISE_ROUNDS, choose_stride, exact_share, noise_floor, noise_sample, project_to_local_planes
+from .noise import DENOISE_ROUNDS, choose_stride, is_exact, noise_floor, noise_sample, project_to_local_planes
 from .parameters import Parameters
 from .sigma_sweep import first_pass_flips
 from .tuning import RANGE, Tuning, gather
@@ -282,9 +282,9 @@ def detect(points, params: Parameters = Parameters(),
     sample = noise_sample(n)
     probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True,
                           tick=prog.tick)
-    exact = exact_share(frame, probe, params.k, params.min_triangle_sine,
-                        np.radians(params.exact_line_deg), tick=prog.tick, workers=workers,
-                        sample_rows=True) >= params.exact_line_share
+    exact = is_exact(frame, probe, params.k, params.min_triangle_sine,
+                     np.radians(params.exact_line_deg), params.exact_line_share, tick=prog.tick,
+                     workers=workers, sample_rows=True)
     first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,
                                               workers)
     # On an exact cloud ties are everywhere, and the tree alone decides

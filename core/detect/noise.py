@@ -133,11 +133,52 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
     that sample: at most SAMPLE_POINTS / 2 points, in blocks (B·n² cosines
     each).
     """
-    sample = noise_sample(len(points))[::2]
+    sample, rows = _exact_sample(points, neighbours, sample_rows)
     if not len(sample):
         return 0.0
-    rows_of_sample = neighbours[::2] if sample_rows else neighbours[sample]
+    share = _repeated_shares(points, sample, rows, k, min_sine, max_angle, tick, workers)
+    return float(np.sort(share)[len(share) // 2])
 
+
+def is_exact(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: float,
+             max_angle: float, min_share: float, tick=None, workers: int | None = None,
+             sample_rows: bool = False) -> bool:
+    """Whether :func:`exact_share` (the same arguments) reaches ``min_share``,
+    from as few of the sample's points as settle it. The upper median of M
+    shares reaches it exactly when at least M − M // 2 of them do, so once
+    M // 2 + 1 points agree the rest cannot change the answer: on a noisy
+    cloud (every share 0) and on an exact one, half the sample decides,
+    and the exactness test costs half as much. Each point's share does not
+    depend on the others', so the answer is the median's."""
+    sample, rows = _exact_sample(points, neighbours, sample_rows)
+    m = len(sample)
+    if not m:
+        return 0.0 >= min_share
+    # Every second point first, so that the first half spans the cloud.
+    order = np.concatenate([np.arange(0, m, 2), np.arange(1, m, 2)])
+    first, rest = order[:m // 2 + 1], order[m // 2 + 1:]
+    reach = int((_repeated_shares(points, sample[first], rows[first], k, min_sine, max_angle,
+                                  tick, workers) >= min_share).sum())
+    if reach == len(first) or reach == 0:
+        return reach > 0
+    reach += int((_repeated_shares(points, sample[rest], rows[rest], k, min_sine, max_angle,
+                                   tick, workers) >= min_share).sum())
+    return reach >= m - m // 2
+
+
+def _exact_sample(points: np.ndarray, neighbours: np.ndarray,
+                  sample_rows: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) the exactness test's points, every second of the noise sample,
+    and (M, >= k) their rows (see :func:`exact_share`)."""
+    sample = noise_sample(len(points))[::2]
+    return sample, neighbours[::2] if sample_rows else neighbours[sample]
+
+
+def _repeated_shares(points: np.ndarray, sample: np.ndarray, rows_of_sample: np.ndarray,
+                     k: int, min_sine: float, max_angle: float, tick=None,
+                     workers: int | None = None) -> np.ndarray:
+    """(M,) each point sample[m]'s share of valid lines (over its k nearest,
+    rows_of_sample[m]) that have another of its lines within ``max_angle``."""
     limit = np.cos(max_angle)
     share = np.empty(len(sample))
     compiled = kernels.load(tick)
@@ -165,7 +206,7 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
             share[at:at + len(part)] = repeated.sum(axis=1) / np.maximum(valid.sum(axis=1), 1)
 
     for_each_block(measure, range(0, len(sample), NOISE_CHUNK), workers)
-    return float(np.sort(share)[len(share) // 2])
+    return share
 
 
 def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
