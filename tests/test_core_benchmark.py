@@ -52,6 +52,22 @@ def test_noisy_abc_mean_mcc_reaches_the_target():
     assert mean >= 0.50
 
 
+def test_an_unevenly_sampled_rim_is_found_whole():
+    """ABC model 7041 (clean, not exact): a 120° flange rim whose samples
+    have all their 20 nearest neighbours on the denser face. Their lines'
+    median lies in that face, so the median's flatness test passed them and
+    a quarter of the model's sharp points were lost (recall 0.746); by the
+    mean of their lines they are not flat, and at the smallest k they are
+    found (core/detect/flatness.py)."""
+    src = shared_path("pcednet", "abc", "GT", "7041.ply")
+    if not os.path.exists(src):
+        pytest.skip(f"{src} is absent")
+    points, truth = read_points(src), sharp_labels(src)
+    found = detect(points).is_feature
+    assert found[truth].mean() >= 0.99
+    assert truth[found].mean() >= 0.99
+
+
 def test_gap_fill_takes_nothing_between_parallel_edges():
     """Parameters.gap_reach: ABC model 7022 is an inexact (curved) part whose
     sharp edges come out whole, one row each. Seen from midway, the ends of

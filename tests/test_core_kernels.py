@@ -15,7 +15,7 @@ import pytest
 from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
-from core.detect.flatness import line_deviation
+from core.detect.flatness import is_flat, line_deviation, mean_line_angle
 from core.detect.gauss_map import (
     compiled_triangle_lines,
     pair_indices,
@@ -134,9 +134,41 @@ def test_flat_flags_decide_as_the_median_angle_does_even_at_the_threshold(k):
     for threshold in thresholds:
         got = np.empty(len(which), dtype=bool)
         compiled.flat_flags(points, which, np.ascontiguousarray(nbr[which, :k]), k, 0.17,
-                            threshold, got)
+                            threshold, got, np.empty(0, dtype=bool))
         assert (got == (measure < threshold)).all(), threshold
     assert 0 < (measure < np.radians(30.0)).sum() < len(which)
+
+
+@pytest.mark.parametrize("k", [20, 8])
+def test_flat_flags_by_the_mean_angle_equal_the_numpy_test(k):
+    """The flatness test by the lines' mean angle too (where no noise remedy
+    acts) flags the same points on either path, at the paper's threshold,
+    within 1e-9 of one point's measure (where the kernel's bounds cannot
+    decide and it takes the angles themselves), and beyond 90°: flat by the
+    mean only where flat by the median as well; fewer than 3 valid lines
+    are never flat."""
+    points = _noisy_hole(noise=0.4)
+    nbr = nearest_neighbours(points, 20)
+    which = np.arange(0, len(points), 5)
+    rows = np.ascontiguousarray(nbr[which, :k])
+    lines, valid = triangle_lines(points, which, rows, k, 0.17)
+    measure = mean_line_angle(lines, valid)
+    median_flat = is_flat(lines, valid, np.radians(13.5))
+    at = np.sort(measure[median_flat & np.isfinite(measure)])[median_flat.sum() // 2]
+    compiled = kernels.load()
+    for threshold in (np.radians(13.5), at - 1e-9, at + 1e-9, 2.0):
+        flat, by_mean = np.empty(len(which), dtype=bool), np.empty(len(which), dtype=bool)
+        compiled.flat_flags(points, which, rows, k, 0.17, threshold, flat, by_mean)
+        assert (flat == is_flat(lines, valid, threshold)).all(), threshold
+        assert (by_mean == (flat & is_flat(lines, valid, threshold, mean=True))).all(), threshold
+        assert (by_mean == (flat & (measure < threshold))).all()
+    # The two measures differ, so the second flag says something.
+    assert (median_flat & (measure >= np.radians(13.5))).any()
+    assert 0 < (measure < np.radians(13.5)).sum() < len(which)
+    line = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0.0]])
+    flat, by_mean = np.ones(1, dtype=bool), np.ones(1, dtype=bool)
+    compiled.flat_flags(line, np.array([0]), np.array([[1, 2, 3]]), 3, 0.17, 2.0, flat, by_mean)
+    assert not flat[0] and not by_mean[0]
 
 
 def test_the_clusterings_arccos_is_within_one_ulp_of_libm_and_equal_on_either_path():

@@ -48,11 +48,15 @@ MIN_SHARED_BLOCK = 48
 @dataclass
 class Classification:
     """Per tested point: feature or not, kind (0/1/2), dihedral angle (°), and
-    whether it passed the flatness test (only set when that test ran)."""
+    whether it passed the flatness test (only set when that test ran).
+    deferred: with the mean's flatness test, the points that the median's
+    passes and the mean's does not: neither flat nor clustered at this
+    level (the detector tests them at the smallest k); None without it."""
     is_feature: np.ndarray
     kind: np.ndarray
     angle: np.ndarray
     flat: np.ndarray
+    deferred: np.ndarray | None = None
 
 
 def block_size(k: int, m: int | None = None, workers: int | None = None) -> int:
@@ -71,7 +75,8 @@ def block_size(k: int, m: int | None = None, workers: int | None = None) -> int:
 def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                 which: np.ndarray, k: int, sigma: float, params: Parameters,
                 progress: Progress, flatness: float | None = None,
-                workers: int | None = None, flat_only: bool = False) -> Classification:
+                workers: int | None = None, flat_only: bool = False,
+                mean_flatness: bool = False) -> Classification:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
     points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
@@ -79,7 +84,10 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     radians) the flatness test runs first, and flat points are no feature
     without being clustered (the first pass of §3 and §4.3); with
     ``flat_only`` too, the test stops there and sets ``flat`` only (the
-    live-tuning sweep tests the others, core/detect/sigma_sweep.py). workers: threads
+    live-tuning sweep tests the others, core/detect/sigma_sweep.py);
+    ``mean_flatness`` a point must pass the test by the lines' mean angle
+    too; one that passes by their median only is deferred, neither flat nor
+    clustered (core/detect/flatness.py says why). workers: threads
     (core/threads.worker_count); the blocks write their own slices, so the
     result does not depend on it.
     """
@@ -88,25 +96,37 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     kind = np.zeros(m, dtype=np.int8)
     angle = np.full(m, 180.0, dtype=np.float32)
     flat = np.zeros(m, dtype=bool)
-    out = Classification(feat, kind, angle, flat)
+    deferred = np.zeros(m, dtype=bool) if flatness is not None and mean_flatness else None
+    out = Classification(feat, kind, angle, flat, deferred)
     step = block_size(k, m, workers)
     blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
 
     def run(block):
         progress.tick(block[0] / max(m, 1))
         _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                        flatness, out, flat_only)
+                        flatness, out, flat_only, mean_flatness)
 
     for_each_block(run, blocks, workers)
     kind[~feat] = KIND_NONE
     return out
 
 
+def _store_flat(result: Classification, sel: slice, by_median: np.ndarray,
+                by_mean: np.ndarray | None) -> None:
+    """The flatness test's answer for the block ``sel``: flat by the median
+    (and by the mean, when it ran); flat by the median alone is deferred."""
+    if by_mean is None:
+        result.flat[sel] = by_median
+        return
+    result.flat[sel] = by_mean
+    result.deferred[sel] = by_median & ~by_mean
+
+
 def _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                    flatness, result: Classification, flat_only: bool = False) -> None:
+                    flatness, result: Classification, flat_only: bool = False,
+                    mean_flatness: bool = False) -> None:
     """classify_points on which[start:stop], written into result's arrays."""
     start, stop = block
-    flat = result.flat
     sel = slice(start, stop)
     centres = which[sel]
     nbr = neighbours[centres, :k]
@@ -116,9 +136,9 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
         if flatness is not None:
             # Compiled, the flatness test needs no line arrays: they are
             # built below for the few points that are not flat.
-            level_flat = flat_points(compiled, points, centres, nbr, k,
-                                     params.min_triangle_sine, flatness)
-            flat[sel] = level_flat
+            level_flat, by_mean = flat_points(compiled, points, centres, nbr, k,
+                                              params.min_triangle_sine, flatness, mean_flatness)
+            _store_flat(result, sel, level_flat, by_mean)
             todo = np.flatnonzero(~level_flat)
             if not todo.size or flat_only:
                 return
@@ -129,7 +149,8 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         if flatness is not None:
             level_flat = is_flat(lines, valid, flatness)
-            flat[sel] = level_flat
+            by_mean = level_flat & is_flat(lines, valid, flatness, mean=True) if mean_flatness else None
+            _store_flat(result, sel, level_flat, by_mean)
             todo = np.flatnonzero(~level_flat)
             if not todo.size or flat_only:
                 return

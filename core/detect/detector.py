@@ -315,6 +315,13 @@ def detect(points, params: Parameters = Parameters(),
     # σ and the flatness threshold are never below the noise floor's angle.
     floor_sigma = params.noise_factor * floor[params.k]
     flatness = max(np.radians(params.flatness_deg), floor_sigma)
+    # Where no noise remedy acts (the points as given, and the paper's
+    # threshold), the lines' mean angle must pass the flatness test too: a
+    # crease whose neighbours lie mostly on one face passes the median's.
+    # Such points are deferred to the smallest k (core/detect/flatness.py),
+    # which the global method never tests.
+    mean_flatness = (params.method == "adaptive" and not projected
+                     and floor_sigma <= np.radians(params.flatness_deg))
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers)
     everyone = np.arange(n)
@@ -325,15 +332,16 @@ def detect(points, params: Parameters = Parameters(),
         # range, the run's among them: the first pass is its answer there.
         first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
                                 levels[0][1], params, prog, flatness=flatness, workers=workers,
-                                flat_only=True)
-        todo = np.flatnonzero(~first.flat)
+                                flat_only=True, mean_flatness=mean_flatness)
+        todo = _clustered(first)
         flips = first_pass_flips(frame, neighbours, spacing, todo, params.k, low, high,
                                  levels[0][1], params, prog, workers)
         c = flips.central
         first.is_feature[todo], first.kind[todo], first.angle[todo] = c.is_feature, c.kind, c.angle
     else:
         first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
-                                levels[0][1], params, prog, flatness=flatness, workers=workers)
+                                levels[0][1], params, prog, flatness=flatness, workers=workers,
+                                mean_flatness=mean_flatness)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -342,6 +350,10 @@ def detect(points, params: Parameters = Parameters(),
         # won't neglect possible features" (§5): a non-flat point that is no
         # feature at k0 may still be one at k_min, where a neighbourhood is
         # small enough not to span two nearby features (a groove's two rims).
+        # The deferred points (flat by the lines' median, not by their mean)
+        # are tested there only: clustering them at k0 as well cost a fifth
+        # of a light-noise cloud's time for 0.001 of the folds' scores
+        # (core/detect/flatness.py).
         last = len(levels) - 1
         prog.stage(0.92, 0.95)
         if last > 0:
@@ -422,6 +434,14 @@ def _with_gaps(frame, detected, plain, spacing, params: Parameters, fill: bool):
     return features, source
 
 
+def _clustered(first) -> np.ndarray:
+    """The points that the first pass clusters: neither flat nor deferred
+    (classify.Classification)."""
+    if first.deferred is None:
+        return np.flatnonzero(~first.flat)
+    return np.flatnonzero(~first.flat & ~first.deferred)
+
+
 def _tuning_range(params: Parameters, floor_sigma: float) -> tuple[float, float]:
     """The σ range of live tuning (core/detect/tuning.py), as the first
     pass sees it: σ/RANGE to σ·RANGE, each raised to the noise floor's σ as
@@ -447,7 +467,7 @@ def _sweep(first, flips, low, high, floor_sigma, params: Parameters, run, fill: 
     kind, angle = first.kind.copy(), first.angle.copy()
     point, at = np.zeros(0, dtype=np.int64), np.zeros(0)
     if flips is not None:
-        todo = np.flatnonzero(~first.flat)
+        todo = _clustered(first)
         base[todo], kind[todo], angle[todo] = flips.start, flips.kind, flips.angle
         point, at = todo[flips.point], flips.at
     if params.method == "adaptive":

@@ -269,7 +269,9 @@ def _try_each(k) -> None:
     centres = np.zeros(1, dtype=np.int64)
     nbr = np.array([[1, 2, 3]], dtype=np.int64)
     k.deviation(points, centres, nbr, 3, 0.17, np.empty(1))
-    k.flat_flags(points, centres, nbr, 3, 0.17, 0.2, np.empty(1, dtype=bool))
+    for mean in (0, 1):  # without and with the mean's flags
+        k.flat_flags(points, centres, nbr, 3, 0.17, 0.2, np.empty(1, dtype=bool),
+                     np.empty(mean, dtype=bool))
     k.triangle_lines(points, centres, nbr, 3, 0.17, np.empty((1, 3, 3)), np.empty((1, 3), dtype=bool))
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))

@@ -149,6 +149,72 @@ def _median_angle(lines, valid, n, count, ax, ay, az, cos):
 
 
 @njit
+def _mean_angle(lines, valid, n, count, ax, ay, az, angles):
+    """The mean of the valid lines' angles to the axis (ax, ay, az), as
+    flatness.mean_line_angle sums them: in line order, an invalid line
+    adding 0, each angle by _unit_arccos. angles: (n,) work space. The
+    angles first, then their sum: a sum in the same loop is a chain of
+    dependent additions that keeps the angles' loop from being vectorised
+    (the flatness kernel then took 0.2 s longer on 100k points)."""
+    for t in range(n):
+        v = min(max(abs(lines[t, 0] * ax + lines[t, 1] * ay + lines[t, 2] * az), 0.0), 1.0)
+        a = _unit_arccos(v)
+        angles[t] = a if valid[t] else 0.0
+    total = 0.0
+    for t in range(n):
+        total += angles[t]
+    return total / count
+
+
+#: _mean_below's bounds hold the mean angle within √2 and π/2 times the
+#: mean of √(1 − cos) (arccos(c) / √(1 − c) falls from π/2 at c = 0 to √2
+#: at c = 1); this relative slack, far above the rounding of a reordered sum
+#: of a few hundred terms, keeps a decision by the bounds the exact one's.
+MEAN_BOUND_SLACK = 1e-9
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy", fastmath=True)
+def _root_sum(lines, valid, n, ax, ay, az):
+    """The sum of √(1 − |cos|) of the valid lines' angles to the axis. With
+    fastmath the sum may be reordered, so that the loop vectorises; its
+    value only bounds the exact mean (MEAN_BOUND_SLACK)."""
+    total = 0.0
+    for t in range(n):
+        v = min(max(abs(lines[t, 0] * ax + lines[t, 1] * ay + lines[t, 2] * az), 0.0), 1.0)
+        r = math.sqrt(1.0 - v)
+        total += r if valid[t] else 0.0
+    return total
+
+
+@njit
+def _mean_below(lines, valid, n, threshold, angles, count, ax, ay, az, top):
+    """Whether the mean of the valid lines' angles (count >= 3 of them) to
+    their principal axis (ax, ay, az), whose eigenvalue is ``top``, is below
+    ``threshold`` (flatness.mean_line_angle < threshold). Decided from
+    bounds on the mean where they settle it (most points, which are far
+    from the threshold), and by the angles themselves within them: 190
+    arccos a point took as long as the rest of the flatness test (4.1
+    against 2.4 µs a point on 100k points).
+
+    First the bounds that cost nothing: the lines' squared sines to the
+    axis sum to count − top, and θ ≤ (π/2)·sin θ, so by Cauchy–Schwarz the
+    mean is at most (π/2)·√((count − top) / count); sin²θ ≤ θ, so it is at
+    least (count − top) / count. Then those of √(1 − |cos|)."""
+    sines = max(count - top, 0.0) / count
+    if 0.5 * math.pi * math.sqrt(sines + 1e-12) * (1.0 + MEAN_BOUND_SLACK) < threshold:
+        return True
+    if sines * (1.0 - MEAN_BOUND_SLACK) - 1e-12 >= threshold:
+        return False
+    roots = _root_sum(lines, valid, n, ax, ay, az)
+    limit = count * threshold
+    if 0.5 * math.pi * roots * (1.0 + MEAN_BOUND_SLACK) < limit:
+        return True
+    if math.sqrt(2.0) * roots * (1.0 - MEAN_BOUND_SLACK) >= limit:
+        return False
+    return _mean_angle(lines, valid, n, count, ax, ay, az, angles) < threshold
+
+
+@njit
 def _deviation(lines, valid, n, cos, tensor, vectors):
     """core/flatness.line_deviation of one line set (the median angle); cos:
     (n,) and tensor, vectors: (3, 3) work space."""
@@ -173,6 +239,13 @@ def _is_flat(lines, valid, n, threshold, cos_above, cos_below, cos, tensor, vect
     median's quickselect and arccos took half of the flatness kernel's time
     (5.4 µs a point, 2.7 without them); by counting it takes 3.3 to 3.6."""
     count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
+    return _is_flat_about(lines, valid, n, threshold, cos_above, cos_below, cos, count, ax, ay,
+                          az)
+
+
+@njit
+def _is_flat_about(lines, valid, n, threshold, cos_above, cos_below, cos, count, ax, ay, az):
+    """_is_flat about the lines' principal axis (ax, ay, az), already found."""
     if count < 3:
         return False
     need = 1 + (count - 1) // 2
@@ -206,19 +279,30 @@ def deviation(points, centres, neighbours, k, min_sine, out):
 
 
 @njit
-def flat_flags(points, centres, neighbours, k, min_sine, threshold, out):
-    """out[b] = whether point centres[b] is flat: its flatness measure
-    (deviation) below ``threshold`` (radians), decided as _is_flat does."""
+def flat_flags(points, centres, neighbours, k, min_sine, threshold, out, by_mean):
+    """out[b] = whether point centres[b] is flat: the lines' median angle to
+    their principal axis (deviation, decided as _is_flat does) below
+    ``threshold`` (radians). by_mean: (B,) to get, where out[b] is True,
+    whether their mean angle is below it too (flatness.mean_line_angle;
+    False where out[b] is), or (0,) to skip it. Fewer than 3 valid lines
+    are never flat."""
     n = k * (k - 1) // 2
     lines = np.empty((n, 3))
     valid = np.empty(n, dtype=np.bool_)
     cos = np.empty(n)
     tensor, vectors = np.empty((3, 3)), np.empty((3, 3))
     c = math.cos(min(threshold, 0.5 * math.pi))
+    mean = len(by_mean) > 0
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
-        out[b] = _is_flat(lines, valid, n, threshold, c + COUNT_MARGIN, c - COUNT_MARGIN, cos,
-                          tensor, vectors)
+        count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
+        out[b] = _is_flat_about(lines, valid, n, threshold, c + COUNT_MARGIN, c - COUNT_MARGIN,
+                                cos, count, ax, ay, az)
+        if mean:
+            # _principal_axis leaves the tensor's eigenvalues on its diagonal.
+            top = max(tensor[0, 0], max(tensor[1, 1], tensor[2, 2]))
+            by_mean[b] = out[b] and _mean_below(lines, valid, n, threshold, cos, count, ax, ay,
+                                                az, top)
 
 
 @njit
