@@ -31,8 +31,9 @@ def _mean_mcc(name):
 def test_abc_mean_mcc_beats_every_published_method():
     # Published means on this set: covariance 0.44, EC-Net 0.47, PCEDNet
     # 0.69-0.76, PCPNet trained on ABC 0.82; the issue's target is 0.75, and
-    # this guards what is reached (0.860 since issue 17's parameter
-    # ablations, 0.871 before; above PCPNet's either way).
+    # this guards what is reached (0.873 since the mean angle's flatness
+    # test, 0.860 after issue 17's parameter ablations, 0.871 before them;
+    # above PCPNet's either way).
     mean, rows = _mean_mcc("abc")
     print({r["model"]: round(r["mcc"], 3) for r in rows}, "mean", round(mean, 3))
     assert mean >= 0.85

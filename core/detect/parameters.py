@@ -54,7 +54,9 @@ class Parameters:
     min_candidate_neighbours: int = 2
 
     # ---- §3, flatness test and cluster analysis
-    #: Flatness threshold: the lines' RMS angle to their median direction.
+    #: Flatness threshold on the lines' angles to their principal axis: their
+    #: median, and where no noise remedy acts their mean too (the paper: their
+    #: "standard deviation"; core/detect/flatness.py says why).
     #: "15 %, which corresponds to an angle of about 13°" (15 % of 90° = 13.5°).
     flatness_deg: float = 13.5
     #: "If two, three or four clusters remain, ... a sharp feature" (§3, Analysis).
