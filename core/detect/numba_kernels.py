@@ -154,8 +154,7 @@ def _mean_angle(lines, valid, n, count, ax, ay, az, angles):
     flatness.mean_line_angle sums them: in line order, an invalid line
     adding 0, each angle by _unit_arccos. angles: (n,) work space. The
     angles first, then their sum: a sum in the same loop is a chain of
-    dependent additions that keeps the angles' loop from being vectorised
-    (the flatness kernel then took 0.2 s longer on 100k points)."""
+    dependent additions, which keeps the angles' loop from being vectorised."""
     for t in range(n):
         v = min(max(abs(lines[t, 0] * ax + lines[t, 1] * ay + lines[t, 2] * az), 0.0), 1.0)
         a = _unit_arccos(v)
@@ -192,9 +191,9 @@ def _mean_below(lines, valid, n, threshold, angles, count, ax, ay, az, top):
     their principal axis (ax, ay, az), whose eigenvalue is ``top``, is below
     ``threshold`` (flatness.mean_line_angle < threshold). Decided from
     bounds on the mean where they settle it (most points, which are far
-    from the threshold), and by the angles themselves within them: 190
-    arccos a point took as long as the rest of the flatness test (4.1
-    against 2.4 µs a point on 100k points).
+    from the threshold), and by the angles themselves within them: taking
+    all 190 arccos of every point, the flatness test took 4.1 µs a point
+    instead of 2.4 to 2.9 (100k points, one thread).
 
     First the bounds that cost nothing: the lines' squared sines to the
     axis sum to count − top, and θ ≤ (π/2)·sin θ, so by Cauchy–Schwarz the
@@ -284,7 +283,7 @@ def flat_flags(points, centres, neighbours, k, min_sine, threshold, out, by_mean
     their principal axis (deviation, decided as _is_flat does) below
     ``threshold`` (radians). by_mean: (B,) to get, where out[b] is True,
     whether their mean angle is below it too (flatness.mean_line_angle;
-    False where out[b] is), or (0,) to skip it. Fewer than 3 valid lines
+    False where out[b] is False), or (0,) to skip it. Fewer than 3 valid lines
     are never flat."""
     n = k * (k - 1) // 2
     lines = np.empty((n, 3))
