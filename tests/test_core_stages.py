@@ -203,10 +203,10 @@ def test_a_crease_seen_mostly_from_one_face_is_not_flat_by_the_mean(monkeypatch)
 
 
 def test_the_mean_angle_is_taken_only_where_no_noise_remedy_acts(monkeypatch):
-    """Clean and lightly jittered clouds take the lines' mean angle for the
-    flatness test; a cloud whose noise floor raises the threshold (0.8 %),
-    and a projected one (1.5 %, whose threshold is the paper's again once
-    projected), take their median (core/detect/flatness.py)."""
+    """On clean and lightly jittered clouds the lines' mean angle must pass
+    the flatness test too; a cloud whose noise floor raises the threshold
+    (0.8 %), and a projected one (1.5 %, whose threshold is the paper's
+    again once projected), take their median alone (core/detect/flatness.py)."""
     from core.detect import detector
 
     taken = []
@@ -452,7 +452,7 @@ def test_a_refinement_failure_must_be_confirmed_at_every_later_level(monkeypatch
     levels. (On the clean box the rule now adds recall, 0.839 against
     0.827, but also distance, 1.2 times the mean, since the points that
     only the mean angle's flatness test keeps from being flat are tested at
-    the smallest k; over the corpus the rule is worth 0.014 and 0.027 of
+    the smallest k; over the corpus the rule is worth 0.016 and 0.027 of
     the folds' scores, docs/results.md.)"""
     from core.detect import adaptive
     points, truth = shapes.random_box(20000, seed=1)
