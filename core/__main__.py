@@ -6,8 +6,9 @@ the kernels' machine code unloaded) took 0.25 to 0.45 s after every run,
 measured on 100k points (0.15 s where a process only loads the kernels),
 which a batch of many clouds pays per cloud. The output files are closed
 by then; the exit handlers run (bench/child_peak.py reports the peak
-memory from one) and the standard streams are flushed here. Where another thread still works (the kernels' load, on a run that
-ended before it needed them), the exit is the normal one, which waits for it.
+memory from one) and the standard streams are flushed here. Where another
+thread still works (the kernels' load, on a run that ended before it
+needed them), the exit is the normal one, which waits for it.
 """
 
 import atexit

@@ -15,7 +15,7 @@ import pytest
 from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
-from core.detect.flatness import is_flat, line_deviation, mean_line_angle
+from core.detect.flatness import flat_lines, is_flat, line_deviation, mean_line_angle
 from core.detect.gauss_map import (
     compiled_triangle_lines,
     pair_indices,
@@ -162,6 +162,8 @@ def test_flat_flags_by_the_mean_angle_equal_the_numpy_test(k):
         assert (flat == is_flat(lines, valid, threshold)).all(), threshold
         assert (by_mean == (flat & is_flat(lines, valid, threshold, mean=True))).all(), threshold
         assert (by_mean == (flat & (measure < threshold))).all()
+        numpy_flat, numpy_by_mean = flat_lines(lines, valid, threshold, mean=True)
+        assert (numpy_flat == flat).all() and (numpy_by_mean == by_mean).all()
     # The two measures differ, so the second flag says something.
     assert (median_flat & (measure >= np.radians(13.5))).any()
     assert 0 < (measure < np.radians(13.5)).sum() < len(which)

@@ -29,7 +29,7 @@ from .analysis import (
     significant_clusters,
 )
 from .clustering import cluster_lines
-from .flatness import flat_points, is_flat
+from .flatness import flat_lines, flat_points
 from .gauss_map import compiled_triangle_lines, pair_indices, triangle_lines
 from .parameters import Parameters
 
@@ -148,8 +148,7 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
     else:
         lines, valid = triangle_lines(points, centres, nbr, k, params.min_triangle_sine)
         if flatness is not None:
-            level_flat = is_flat(lines, valid, flatness)
-            by_mean = level_flat & is_flat(lines, valid, flatness, mean=True) if mean_flatness else None
+            level_flat, by_mean = flat_lines(lines, valid, flatness, mean_flatness)
             _store_flat(result, sel, level_flat, by_mean)
             todo = np.flatnonzero(~level_flat)
             if not todo.size or flat_only:

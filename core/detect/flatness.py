@@ -65,14 +65,20 @@ def line_deviation(lines: np.ndarray, valid: np.ndarray, quantile: float = 0.5) 
     return _angle_at(*_sorted_cosines(lines, valid), quantile)
 
 
-def _sorted_cosines(lines: np.ndarray, valid: np.ndarray):
-    """((B, n) the |cosines| of the lines to their principal axis, ascending,
-    with -1 for the invalid ones; (B,) the number of valid lines)."""
-    w = valid.astype(np.float64)
-    axis = principal_axes(lines, w)
+def _axis_cosines(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(B, n) the |cosines| of the lines to the principal axis of the valid
+    ones, in [0, 1] (the invalid lines' too: callers mask them)."""
+    axis = principal_axes(lines, valid.astype(np.float64))
     cos = np.abs(lines[..., 0] * axis[:, None, 0] + lines[..., 1] * axis[:, None, 1]
                  + lines[..., 2] * axis[:, None, 2])
-    cos = np.where(valid, np.clip(cos, 0.0, 1.0), -1.0)
+    return np.clip(cos, 0.0, 1.0)
+
+
+def _sorted_cosines(lines: np.ndarray, valid: np.ndarray, cos: np.ndarray | None = None):
+    """((B, n) the |cosines| of the lines to their principal axis, ascending,
+    with -1 for the invalid ones; (B,) the number of valid lines). cos: the
+    unsorted :func:`_axis_cosines`, when already found."""
+    cos = np.where(valid, _axis_cosines(lines, valid) if cos is None else cos, -1.0)
     cos.sort(axis=1)
     return cos, valid.sum(axis=1)
 
@@ -89,15 +95,16 @@ def _angle_at(cos: np.ndarray, count: np.ndarray, quantile: float) -> np.ndarray
     return np.where(count >= 3, np.arccos(np.clip(at, 0.0, 1.0)), np.inf)
 
 
-def mean_line_angle(lines: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def mean_line_angle(lines: np.ndarray, valid: np.ndarray,
+                    cos: np.ndarray | None = None) -> np.ndarray:
     """(B,) the mean of the valid lines' angles (radians) to their principal
     axis; +inf where fewer than 3 lines are valid. The angles are
     gauss_map.unit_arccos's and summed in line order (an invalid line adds
-    0), as numba_kernels._mean_angle sums them."""
-    axis = principal_axes(lines, valid.astype(np.float64))
-    cos = np.abs(lines[..., 0] * axis[:, None, 0] + lines[..., 1] * axis[:, None, 1]
-                 + lines[..., 2] * axis[:, None, 2])
-    angles = np.where(valid, unit_arccos(np.clip(cos, 0.0, 1.0)), 0.0)
+    0), as numba_kernels._mean_angle sums them. cos: the lines'
+    :func:`_axis_cosines`, when already found."""
+    if cos is None:
+        cos = _axis_cosines(lines, valid)
+    angles = np.where(valid, unit_arccos(cos), 0.0)
     count = valid.sum(axis=1)
     total = np.cumsum(angles, axis=1)[:, -1] if angles.shape[1] else np.zeros(len(angles))
     return np.where(count >= 3, total / np.maximum(count, 1), np.inf)
@@ -111,6 +118,18 @@ def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float,
     (radians)."""
     measure = mean_line_angle(lines, valid) if mean else line_deviation(lines, valid)
     return measure < threshold
+
+
+def flat_lines(lines: np.ndarray, valid: np.ndarray, threshold: float,
+               mean: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """The numpy twin of :func:`flat_points`, from the lines themselves:
+    (B,) is_flat by the median and, with ``mean``, (B,) where the lines are
+    flat by their mean angle too (else None), from one principal axis."""
+    cos = _axis_cosines(lines, valid)
+    by_median = _angle_at(*_sorted_cosines(lines, valid, cos), 0.5) < threshold
+    if not mean:
+        return by_median, None
+    return by_median, by_median & (mean_line_angle(lines, valid, cos) < threshold)
 
 
 def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: np.ndarray,
