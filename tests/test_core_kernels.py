@@ -2,6 +2,7 @@
 replace: the same flatness deviations, the same clusters with the same
 labels, and the same detector results."""
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -302,11 +303,10 @@ def test_the_projection_and_the_fold_measures_are_the_same_on_either_path(monkey
     expected = _plane_moments(plate, nb)
     np.testing.assert_allclose(offset, expected[0], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(ratio, expected[1], rtol=1e-12, atol=1e-15)
-    found = fold_points(plate, tree, d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    found = fold_points(plate, tree, d.fold_k)
     _numpy(monkeypatch)
     assert found.sum() > 300
-    assert np.array_equal(found, fold_points(plate, tree, d.fold_k, d.fold_min_offset,
-                                             d.fold_min_density_ratio))
+    assert np.array_equal(found, fold_points(plate, tree, d.fold_k))
 
 
 def test_exact_share_is_the_same_on_either_path(monkeypatch):
@@ -363,7 +363,7 @@ def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
             _numpy(monkeypatch)
         runs.append([classify_points(points, nbr, spacing, which, k, sigma, p, Progress(None, None))
                      for sigma in (0.1, 0.25)
-                     for p in (params, Parameters(one_face_residual=0.0))])
+                     for p in (params, dataclasses.replace(params, one_face_residual=0.0))])
     for fast, slow in zip(*runs, strict=True):
         assert fast.is_feature.sum() > 50
         assert np.array_equal(fast.is_feature, slow.is_feature)

@@ -80,10 +80,9 @@ def test_neighbours_taken_in_the_trees_order_are_each_points_own():
     plate = noisy_sheets(0.9)[0][0]
     plate = np.ascontiguousarray(plate[rng.permutation(len(plate))])
     tree = cKDTree(plate)
-    found = fold_points(plate, tree, d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    found = fold_points(plate, tree, d.fold_k)
     assert found.sum() > 300
-    assert np.array_equal(found, fold_points(plate.copy(), tree, d.fold_k, d.fold_min_offset,
-                                             d.fold_min_density_ratio))
+    assert np.array_equal(found, fold_points(plate.copy(), tree, d.fold_k))
 
 
 def test_one_wide_query_serves_the_nearest_rows_the_fold_rows_and_the_sample():
@@ -104,7 +103,7 @@ def test_one_wide_query_serves_the_nearest_rows_the_fold_rows_and_the_sample():
     plain = nearest_neighbours(plate, d.k, tree)
     assert np.array_equal(near, plain)
     assert rows.shape == (len(plate), d.fold_k + 1) and (rows[:, 0] == np.arange(len(plate))).all()
-    args = (d.fold_k, d.fold_min_offset, d.fold_min_density_ratio)
+    args = (d.fold_k,)
     found = fold_points(plate, tree, *args, rows=rows)
     assert found.sum() > 300 and np.array_equal(found, fold_points(plate, tree, *args))
     sample = noise_sample(len(plate))
@@ -572,8 +571,7 @@ def test_fold_test_finds_a_noisy_thin_plates_rims_and_no_open_sheets_border():
     (plate, flat, cylinder), size, h = noisy_sheets(0.9)
 
     def folds(points):
-        return fold_points(points, cKDTree(points), d.fold_k, d.fold_min_offset,
-                           d.fold_min_density_ratio)
+        return fold_points(points, cKDTree(points), d.fold_k)
 
     found = folds(plate)
     dist = shapes.distance_to_box_edges(plate, size) / h

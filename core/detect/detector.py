@@ -372,8 +372,7 @@ def detect(points, params: Parameters = Parameters(),
     if projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
-        fold_set = fold_points(raw, tree, fold_k, params.fold_min_offset,
-                               params.fold_min_density_ratio, tick=prog.tick, workers=workers,
+        fold_set = fold_points(raw, tree, fold_k, tick=prog.tick, workers=workers,
                                rows=fold_rows)
     del fold_rows
     folds = None if fold_set is None else fold_set & ~features

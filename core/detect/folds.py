@@ -17,8 +17,9 @@ it without the triangles:
 
 - one-sided: the neighbours' centroid lies off the point, in the plane of
   their least principal direction, by at least ``min_offset`` of their RMS
-  radius in that plane (0 inside a sheet, about 0.75 on the straight
-  border of a uniformly sampled one);
+  radius in that plane (0 inside a sheet, 0.75 on the straight border of a
+  uniformly sampled one: a half disc of radius R has its centroid 4R/3π
+  from the point and an RMS radius of 0.566 R about it);
 - two sheets, by density: seen from that plane the neighbours lie twice as
   densely as the point's own sheet does. The plane's density is
   (k+1) / (2 (λ1 + λ2)), with λ the in-plane principal variances (a
@@ -63,6 +64,16 @@ if TYPE_CHECKING:
 
 #: The own sheet's density is taken from the distance to this nearest neighbour.
 SHEET_RANK = 6
+#: The one-sided test's bound: halfway between a sheet's inside (0) and its
+#: straight border (0.75).
+MIN_OFFSET = 0.375
+#: The two-sheet test's bound on the density ratio: halfway between one
+#: sheet (1) and two (2). Until the fourteenth round both bounds were
+#: parameters chosen on the noisy benchmark plate, 0.4 and 1.7; the
+#: midpoints moved the folds' scores by +0.0026 and −0.0015, and a noisy
+#: open sheet's border still gives no fold point (docs/results.md,
+#: Parameters that became their tests' midpoints).
+MIN_DENSITY_RATIO = 1.5
 #: Points per block: bounds the (block, k, 3) arrays and the time between ticks.
 BLOCK = 4096
 
@@ -87,8 +98,8 @@ def _plane_moments(points: np.ndarray, nb: np.ndarray):
     return offset, ratio
 
 
-def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float,
-                min_density_ratio: float,
+def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float = MIN_OFFSET,
+                min_density_ratio: float = MIN_DENSITY_RATIO,
                 tick: Optional[Callable[[float], None]] = None,
                 workers: Optional[int] = None,
                 rows: Optional[np.ndarray] = None) -> np.ndarray:

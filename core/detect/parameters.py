@@ -157,18 +157,13 @@ class Parameters:
     #: (core/detect/folds.py): the Gauss map holds lines, so a plate's two
     #: sides are one cluster, and its rim, whose side wall the noise scatters,
     #: looks flat. Over its ``fold_k`` nearest neighbours a point is on such
-    #: a rim when their centroid lies off it in their plane by at least
-    #: ``fold_min_offset`` of their RMS radius there (0 inside a sheet, 0.75
-    #: on a straight border), and, as the median over its neighbours, they
-    #: lie at least ``fold_min_density_ratio`` times as densely in that plane
-    #: as on the point's own sheet (one sheet: 1, two: 2). Our addition. The
-    #: values: the best on the noisy benchmark plate that still leaves a
-    #: noisy open sheet's border alone (docs/results.md, fold_k); without the
-    #: density test, 930 of 20,000 points on such a border fire. ``fold_k`` 0
-    #: turns the test off; otherwise at least 6.
+    #: a rim when their centroid lies off it in their plane, and they lie
+    #: more densely in that plane than on one sheet, each test halfway
+    #: between its two cases (folds.MIN_OFFSET, folds.MIN_DENSITY_RATIO). Our
+    #: addition; the value is the best on the noisy benchmark plate
+    #: (docs/results.md, fold_k). ``fold_k`` 0 turns the test off; otherwise
+    #: at least 6.
     fold_k: int = 60
-    fold_min_offset: float = 0.4
-    fold_min_density_ratio: float = 1.7
     #: A cloud is exact (samples lying exactly on their surfaces, as the
     #: vertices of a CAD mesh are) when the median point of the noise sample
     #: has ``exact_line_share`` of its lines repeated: another of its lines
@@ -237,8 +232,6 @@ class Parameters:
             raise ValueError("gap_distance and gap_reach must be >= 0")
         if not (isinstance(self.fold_k, int) and (self.fold_k == 0 or 6 <= self.fold_k <= 256)):
             raise ValueError(f"fold_k must be 0 (off) or a whole number from 6 to 256, not {self.fold_k}")
-        if not (self.fold_min_offset >= 0.0 and self.fold_min_density_ratio >= 0.0):
-            raise ValueError("fold_min_offset and fold_min_density_ratio must be >= 0")
         if not (isinstance(self.min_candidate_neighbours, int) and self.min_candidate_neighbours >= 0):
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         if not (0.0 < self.noise_quantile < 1.0):
