@@ -161,8 +161,7 @@ def test_flat_flags_by_the_mean_angle_equal_the_numpy_test(k):
         flat, by_mean = np.empty(len(which), dtype=bool), np.empty(len(which), dtype=bool)
         compiled.flat_flags(points, which, rows, k, 0.17, threshold, flat, by_mean)
         assert (flat == is_flat(lines, valid, threshold)).all(), threshold
-        assert (by_mean == (flat & is_flat(lines, valid, threshold, mean=True))).all(), threshold
-        assert (by_mean == (flat & (measure < threshold))).all()
+        assert (by_mean == (flat & (measure < threshold))).all(), threshold
         numpy_flat, numpy_by_mean = flat_lines(lines, valid, threshold, mean=True)
         assert (numpy_flat == flat).all() and (numpy_by_mean == by_mean).all()
     # The two measures differ, so the second flag says something.

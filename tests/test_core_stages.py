@@ -9,7 +9,7 @@ import pytest
 from core import Parameters, detect
 from core.detect.analysis import significant_clusters
 from core.detect.clustering import average_linkage_labels, cluster_lines
-from core.detect.flatness import is_flat, line_deviation, mean_line_angle
+from core.detect.flatness import flat_lines, is_flat, line_deviation, mean_line_angle
 from core.detect.gauss_map import line_distances, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours
 from core.evaluation import shapes
@@ -176,7 +176,8 @@ def test_a_crease_seen_mostly_from_one_face_is_not_flat_by_the_mean(monkeypatch)
     lines, valid = _lines_at(points, centre, 20)
     threshold = np.radians(Parameters().flatness_deg)
     assert line_deviation(lines, valid)[0] < threshold < mean_line_angle(lines, valid)[0]
-    assert is_flat(lines, valid, threshold)[0] and not is_flat(lines, valid, threshold, mean=True)[0]
+    by_median, by_mean = flat_lines(lines, valid, threshold, mean=True)
+    assert is_flat(lines, valid, threshold)[0] and by_median[0] and not by_mean[0]
 
     firsts, tested = [], {}
     real_classify, real_ensure = detector.classify_points, adaptive.LevelCache.ensure

@@ -110,14 +110,11 @@ def mean_line_angle(lines: np.ndarray, valid: np.ndarray,
     return np.where(count >= 3, total / np.maximum(count, 1), np.inf)
 
 
-def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float,
-            mean: bool = False) -> np.ndarray:
+def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
     """(B,) True where the neighbourhood passes the flatness test: the lines'
-    median angle to their principal axis (:func:`line_deviation`), or with
-    ``mean`` their mean angle (:func:`mean_line_angle`), below ``threshold``
-    (radians)."""
-    measure = mean_line_angle(lines, valid) if mean else line_deviation(lines, valid)
-    return measure < threshold
+    median angle to their principal axis (:func:`line_deviation`) below
+    ``threshold`` (radians)."""
+    return line_deviation(lines, valid) < threshold
 
 
 def flat_lines(lines: np.ndarray, valid: np.ndarray, threshold: float,

@@ -231,20 +231,14 @@ COUNT_MARGIN = 1e-9
 
 
 @njit
-def _is_flat(lines, valid, n, threshold, cos_above, cos_below, cos, tensor, vectors):
-    """_deviation(...) < threshold, without the median where it can be
-    avoided: the median cosine (the rank (count-1)//2 from the top) lies
-    above a bound c exactly when at least count - rank cosines do. The
-    median's quickselect and arccos took half of the flatness kernel's time
-    (5.4 µs a point, 2.7 without them); by counting it takes 3.3 to 3.6."""
-    count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
-    return _is_flat_about(lines, valid, n, threshold, cos_above, cos_below, cos, count, ax, ay,
-                          az)
-
-
-@njit
-def _is_flat_about(lines, valid, n, threshold, cos_above, cos_below, cos, count, ax, ay, az):
-    """_is_flat about the lines' principal axis (ax, ay, az), already found."""
+def _is_flat(lines, valid, n, threshold, cos_above, cos_below, cos, count, ax, ay, az):
+    """_deviation(...) < threshold about the lines' principal axis (ax, ay,
+    az) of ``count`` valid lines, already found, without the median where
+    it can be avoided: the median cosine (the rank (count-1)//2 from the
+    top) lies above a bound c exactly when at least count - rank cosines
+    do. The median's quickselect and arccos took half of the flatness
+    kernel's time (5.4 µs a point, 2.7 without them); by counting it takes
+    3.3 to 3.6."""
     if count < 3:
         return False
     need = 1 + (count - 1) // 2
@@ -295,8 +289,8 @@ def flat_flags(points, centres, neighbours, k, min_sine, threshold, out, by_mean
     for b in range(len(centres)):
         _lines(points, centres[b], neighbours[b], k, min_sine, lines, valid)
         count, ax, ay, az = _principal_axis(lines, valid, n, tensor, vectors)
-        out[b] = _is_flat_about(lines, valid, n, threshold, c + COUNT_MARGIN, c - COUNT_MARGIN,
-                                cos, count, ax, ay, az)
+        out[b] = _is_flat(lines, valid, n, threshold, c + COUNT_MARGIN, c - COUNT_MARGIN, cos,
+                          count, ax, ay, az)
         if mean:
             # _principal_axis leaves the tensor's eigenvalues on its diagonal.
             top = max(tensor[0, 0], max(tensor[1, 1], tensor[2, 2]))
