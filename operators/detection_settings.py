@@ -86,9 +86,6 @@ _ADVANCED = (
      "A face's plane must have the other faces on one side, up to this share (0.5: off)"),
     ("max_edge_distance", "Max Edge Distance", dict(min=0.0, max=10.0),
      "A feature point lies within this many sample spacings of the line where its faces meet"),
-    ("one_face_residual", "One-Face Residual", dict(min=0.0, max=1.0),
-     "Look for a second face beyond this many spacings of a lone face's plane, plus Noise "
-     "Factor times its RMS noise (0: off)"),
     ("corner_min_angle_factor", "Corner Angle Factor", dict(min=0.0, max=10.0),
      "A corner's three faces differ pairwise by more than this many times σ"),
     ("edge_min_angle_factor", "Edge Angle Factor", dict(min=0.0, max=10.0),
@@ -109,8 +106,6 @@ _ADVANCED = (
      "... and within this many spacings of one of them"),
     ("fold_k", "Fold k", dict(min=0, max=256),
      "Noisy clouds: neighbours of the test for the rims of thin sheets (0: off)"),
-    ("exact_line_deg", "Exact Line (°)", dict(min=0.0, max=1.0, precision=4),
-     "Two lines this close are the same plane: a cloud with many such is exact"),
     ("exact_line_share", "Exact Line Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
      "A cloud is exact when its median point has this share of its lines repeated"),
     ("min_triangle_sine", "Min Triangle Sine", dict(min=0.0, max=0.99),

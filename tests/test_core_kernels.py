@@ -2,7 +2,6 @@
 replace: the same flatness deviations, the same clusters with the same
 labels, and the same detector results."""
 
-import dataclasses
 import importlib.util
 import json
 import math
@@ -356,13 +355,19 @@ def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
     nbr = nearest_neighbours(points, 20)
     spacing = local_spacing(points, nbr)
     which = np.arange(len(points))
+    from core.detect import classify
     runs = []
     for backend in ("numba", "numpy"):
         if backend == "numpy":
             _numpy(monkeypatch)
-        runs.append([classify_points(points, nbr, spacing, which, k, sigma, p, Progress(None, None))
-                     for sigma in (0.1, 0.25)
-                     for p in (params, dataclasses.replace(params, one_face_residual=0.0))])
+        run = []
+        for sigma in (0.1, 0.25):
+            for margin in (classify.ONE_FACE_MARGIN, 0.0):  # 0: the split off
+                with monkeypatch.context() as patch:
+                    patch.setattr(classify, "ONE_FACE_MARGIN", margin)
+                    run.append(classify_points(points, nbr, spacing, which, k, sigma, params,
+                                               Progress(None, None)))
+        runs.append(run)
     for fast, slow in zip(*runs, strict=True):
         assert fast.is_feature.sum() > 50
         assert np.array_equal(fast.is_feature, slow.is_feature)

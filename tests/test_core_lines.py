@@ -275,7 +275,7 @@ def test_nhrep_model_lines_against_its_sharp_curves():
     """The lines' own share: their precision, their count, and the coverage
     of the true feature points that the detector found, with the defaults.
     The mesh's vertices lie exactly on its faces, so the detector takes it
-    as exact (no noise floor, Parameters.exact_line_deg); before that it
+    as exact (no noise floor, Parameters.exact_line_share); before that it
     mistook this thin, unevenly sampled plate for heavy noise and found
     nothing. Its recall (about 0.55) bounds the coverage of all true points
     (about 0.78), which is reported and guarded, not held to 0.9. Precision

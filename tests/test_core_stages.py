@@ -12,6 +12,7 @@ from core.detect.clustering import average_linkage_labels, cluster_lines
 from core.detect.flatness import flat_lines, is_flat, line_deviation, mean_line_angle
 from core.detect.gauss_map import line_distances, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours
+from core.detect.noise import EXACT_LINE_DEG
 from core.evaluation import shapes
 from testdata import REPO, noisy_sheets, random_line_sets, scipy_clusters
 
@@ -109,7 +110,7 @@ def test_one_wide_query_serves_the_nearest_rows_the_fold_rows_and_the_sample():
     sample = noise_sample(len(plate))
     probe = neighbourhoods.neighbours_of(plate, sample, d.k, tree)
     assert np.array_equal(probe, plain[sample])
-    angle = np.radians(d.exact_line_deg)
+    angle = np.radians(EXACT_LINE_DEG)
     assert exact_share(plate, probe, d.k, 0.17, angle, sample_rows=True) == \
         exact_share(plate, plain, d.k, 0.17, angle)
     assert noise_floor(plate, probe, [8, 20], 0.17, 0.25, sample=sample) == \
@@ -294,8 +295,8 @@ def test_bad_parameters_are_refused_with_a_reason():
         Parameters(min_cluster_relative=1.5).validated()
     with pytest.raises(ValueError, match="edge_min_angle_factor"):
         Parameters(edge_min_angle_factor=-1.0).validated()
-    with pytest.raises(ValueError, match="one_face_residual"):
-        Parameters(one_face_residual=-0.1).validated()
+    with pytest.raises(ValueError, match="exact_line_share"):
+        Parameters(exact_line_share=0.0).validated()
     with pytest.raises(ValueError, match="fold_k"):
         Parameters(fold_k=3).validated()
     # The adaptive bounds do not apply to the global method.
@@ -304,14 +305,14 @@ def test_bad_parameters_are_refused_with_a_reason():
 
 def test_exact_clouds_are_told_from_noisy_ones():
     """Samples exactly on planes share triangle normals; any noise breaks
-    every such tie (Parameters.exact_line_deg)."""
+    every such tie (noise.EXACT_LINE_DEG)."""
     from core.detect.neighbourhoods import normalised_frame
     from core.detect.noise import exact_share
     d = Parameters()
     def share(points):
         frame = normalised_frame(points)
         nbr = nearest_neighbours(frame, d.k)
-        return exact_share(frame, nbr, d.k, d.min_triangle_sine, np.radians(d.exact_line_deg))
+        return exact_share(frame, nbr, d.k, d.min_triangle_sine, np.radians(EXACT_LINE_DEG))
     # The median point's share of repeated lines, against exact_line_share (0.2).
     hole, _ = shapes.cube_with_hole()
     assert share(hole) >= 0.5
@@ -346,7 +347,7 @@ def test_the_exactness_decision_from_half_the_sample_is_the_medians(monkeypatch)
         return real(points, sample, *args, **kwargs)
 
     monkeypatch.setattr(noise, "_repeated_shares", counted)
-    angle = np.radians(d.exact_line_deg)
+    angle = np.radians(EXACT_LINE_DEG)
     for points in clouds:
         frame = normalised_frame(points)
         nbr = nearest_neighbours(frame, d.k)
@@ -486,7 +487,15 @@ def test_every_feature_on_an_irregular_box_gets_an_angle():
     assert abs(np.median(result.angle[edges]) - 90) < 10
 
 
-def test_one_face_split_finds_edge_samples_whose_other_face_smears():
+def _without_one_face_split(monkeypatch, points) -> np.ndarray:
+    """The defaults' flags with the one-face split off (classify.ONE_FACE_MARGIN 0)."""
+    from core.detect import classify
+    with monkeypatch.context() as patch:
+        patch.setattr(classify, "ONE_FACE_MARGIN", 0.0)
+        return detect(points).is_feature
+
+
+def test_one_face_split_finds_edge_samples_whose_other_face_smears(monkeypatch):
     """On a box sampled uniformly at random, a sample a fraction of a spacing
     beside an edge sees only its own face as a cluster (classify.
     _one_face_split). Pooled over three samplings, the test lifts the recall
@@ -500,7 +509,7 @@ def test_one_face_split_finds_edge_samples_whose_other_face_smears():
         h = shapes.nearest_spacing(points)
         d = shapes.distance_to_box_edges(points)
         result = detect(points)
-        without = detect(points, Parameters(one_face_residual=0.0)).is_feature
+        without = _without_one_face_split(monkeypatch, points)
         new = result.is_feature & ~without
         truths += truth.sum()
         found += (result.is_feature & truth).sum()
@@ -514,7 +523,7 @@ def test_one_face_split_finds_edge_samples_whose_other_face_smears():
     assert abs(np.median(np.concatenate(angles)) - 90) < 5
 
 
-def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
+def test_one_face_split_leaves_fillets_alone_and_holds_under_noise(monkeypatch):
     """Fillets of 9 spacings meet their faces tangentially: the one-face test
     adds nothing there (nor does the rest of the detector at 13 spacings).
     With noise the second face must stand out of the first face's own
@@ -528,14 +537,14 @@ def test_one_face_split_leaves_fillets_alone_and_holds_under_noise():
     for radius in (0.1, 0.15):
         points = rounded_slab(30000, radius)
         with_test = detect(points).is_feature
-        assert np.array_equal(with_test, detect(points, Parameters(one_face_residual=0.0)).is_feature)
+        assert np.array_equal(with_test, _without_one_face_split(monkeypatch, points))
     assert not with_test.any()  # the fillets of 13 spacings (radius 0.15)
     points, truth = shapes.random_box(20000, seed=0)
     h = shapes.nearest_spacing(points)
     noisy = shapes.jitter(points, 100 * 0.1, seed=0, radius=h)
     with_test = detect(noisy).is_feature[truth].mean()
     assert with_test >= 0.85
-    assert detect(noisy, Parameters(one_face_residual=0.0)).is_feature[truth].mean() <= with_test - 0.05
+    assert _without_one_face_split(monkeypatch, noisy)[truth].mean() <= with_test - 0.05
     rng = np.random.default_rng(0)
     sphere = rng.normal(size=(20000, 3))
     sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)

@@ -33,6 +33,21 @@ from .flatness import flat_lines, flat_points
 from .gauss_map import compiled_triangle_lines, pair_indices, triangle_lines
 from .parameters import Parameters
 
+#: A point whose Gauss map holds one face only is tested for a second face
+#: among its neighbours further than this many local spacings from the first
+#: face's plane, plus ``noise_factor`` times the RMS height of the first
+#: face's own neighbours above it, so that noise does not make a second face
+#: (:func:`_one_face_split`; the compiled kernel takes it as its
+#: ``one_face_residual``). Our addition, for irregular samples, where a
+#: sample beside an edge sees the other face's lines smeared into no cluster.
+#: The margin only has to clear float rounding on an exact cloud (where the
+#: RMS is 0): from 1e-6 to 0.3 spacings the fold scores move by 0.0004 at
+#: most (docs/results.md, Tolerances that the data cannot choose), so it
+#: is no parameter (it was one, one_face_residual, until
+#: issue 17's fifteenth round). 0 turns the test off, which only the tests
+#: do, to measure what it adds.
+ONE_FACE_MARGIN = 0.05
+
 #: Bytes one block's Gauss-map lines may take (B·n·3·8 for n lines a point):
 #: about 1,400 points at k = 20. Large enough that the clustering finds many
 #: components of each size to cluster in one go, small enough that a block's
@@ -183,7 +198,7 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
     count, top, top_ok = significant_clusters(labels, valid, params.min_cluster_share,
                                               params.max_clusters + 1,
                                               params.min_cluster_relative)
-    if params.one_face_residual > 0:
+    if ONE_FACE_MARGIN > 0:
         one = np.flatnonzero(count == 1)
         if one.size:
             progress.tick()
@@ -239,7 +254,7 @@ def _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, lab
         np.asarray(I, dtype=np.int64), np.asarray(J, dtype=np.int64),
         float(params.min_cluster_share),
         int(params.max_clusters), float(params.min_cluster_relative),
-        float(params.one_face_residual), float(params.noise_factor), float(params.max_face_mix),
+        float(ONE_FACE_MARGIN), float(params.noise_factor), float(params.max_face_mix),
         float(params.max_edge_distance), float(params.edge_min_angle_factor),
         float(params.corner_min_angle_factor), float(params.max_dihedral_deg),
         np.ascontiguousarray(out, dtype=np.int64), result.is_feature, result.kind, result.angle,
@@ -313,14 +328,14 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
                     ) -> np.ndarray:
     """The points whose Gauss map holds one face only, tested for a second
     face among the neighbours off that face's plane. Our addition, for
-    irregular samples (``Parameters.one_face_residual``).
+    irregular samples (ONE_FACE_MARGIN).
 
     A sample a fraction of a spacing beside an edge sees its own face as one
     tight cluster, but the triangles it spans with the other face's samples
     are tilted by its offset from that face's plane, so their lines smear and
     no second cluster forms (many of the samples beside an edge of a box
     sampled uniformly at random: docs/results.md, one_face_residual). Here
-    the neighbours further from the plane of the one face than ``one_face_residual`` local spacings
+    the neighbours further from the plane of the one face than ONE_FACE_MARGIN local spacings
     plus ``noise_factor`` times the RMS height of the face's own
     neighbours above it are taken as a second face, and the point is an edge
     when the two faces pass the same tests as Gauss-map faces: at least
@@ -340,7 +355,7 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     # noise's height on a noisy one.
     own = member[:, :, 0]
     rms = np.sqrt((np.where(own, height, 0.0) ** 2).sum(axis=1) / np.maximum(own.sum(axis=1), 1))
-    off_plane = height > (params.one_face_residual * h + params.noise_factor * rms)[:, None]
+    off_plane = height > (ONE_FACE_MARGIN * h + params.noise_factor * rms)[:, None]
     # Votes as face_votes gives them: 2 marks a member of a face.
     two = 2.0 * np.stack([~off_plane, off_plane], axis=2)                   # (B, k, 2)
     faces = np.repeat(usable, 2, axis=1) & face_members_ok(two, 2)

@@ -35,7 +35,15 @@ from .neighbourhoods import (
     normalised_frame,
     strided_neighbours,
 )
-from .noise import DENOISE_ROUNDS, choose_stride, is_exact, noise_floor, noise_sample, project_to_local_planes
+from .noise import (
+    DENOISE_ROUNDS,
+    EXACT_LINE_DEG,
+    choose_stride,
+    is_exact,
+    noise_floor,
+    noise_sample,
+    project_to_local_planes,
+)
 from .parameters import Parameters
 from .sigma_sweep import first_pass_flips
 from .tuning import RANGE, Tuning, gather
@@ -283,7 +291,7 @@ def detect(points, params: Parameters = Parameters(),
     probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True,
                           tick=prog.tick)
     exact = is_exact(frame, probe, params.k, params.min_triangle_sine,
-                     np.radians(params.exact_line_deg), params.exact_line_share, tick=prog.tick,
+                     np.radians(EXACT_LINE_DEG), params.exact_line_share, tick=prog.tick,
                      workers=workers, sample_rows=True)
     first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,
                                               workers)

@@ -11,7 +11,7 @@ them, so a hole closes that far from each of its ends. One pass: three
 rounds, as until issue 17, changed the fold scores by 0.002 only
 (docs/results.md, Parameter ablations of issue 17).
 
-It runs on every cloud that is not exact (Parameters.exact_line_deg). The
+It runs on every cloud that is not exact (Parameters.exact_line_share). The
 bound on the reach keeps points midway between two parallel lines out,
 which a first version without it took. Exact clouds keep their holes: there
 no sample lies close enough to the feature (the ABC labels have the same

@@ -59,6 +59,16 @@ NOISE_CHUNK = 500
 #: Neighbourhood strides tried, in order, when the noise floor is too high.
 STRIDES = (1, 2, 3, 4, 6, 8, 12, 16)
 
+#: Two of a point's lines within this angle (degrees) are one plane's: the
+#: exactness test's tolerance (Parameters.exact_line_share). A tolerance,
+#: not a choice: 0.006° (1e-4 rad) is far above float32 rounding of a
+#: coordinate (about 1e-7 of the cloud, 1e-5 of a spacing) and far below
+#: the spread of any noise worth the name, which leaves no two triangles
+#: coplanar; 0.001° to 0.03° move no fold score by more than 0.001
+#: (docs/results.md, The crease bound and the exactness tolerance). It was
+#: a parameter, exact_line_deg, until issue 17's fifteenth round.
+EXACT_LINE_DEG = 0.006
+
 
 def noise_sample(n: int) -> np.ndarray:
     """A deterministic, evenly strided sample of point indices."""
@@ -124,7 +134,7 @@ def exact_share(points: np.ndarray, neighbours: np.ndarray, k: int, min_sine: fl
     lines that have another of its lines within ``max_angle`` radians: the
     cloud is exact when it reaches Parameters.exact_line_share. Triangles of
     samples that lie exactly in one plane share their normal; noise leaves
-    no two alike (Parameters.exact_line_deg). The upper median (the value at
+    no two alike (EXACT_LINE_DEG). The upper median (the value at
     rank M // 2 of M): at least half of the sample reach it.
 
     points (N, 3), neighbours (N, >= k) over the whole cloud, or, with

@@ -84,19 +84,6 @@ class Parameters:
     #: lying on the sharp feature" that §4.2 asks for (requirement 2) when
     #: noise blurs the Gauss map.
     max_edge_distance: float = 0.6
-    #: A point whose Gauss map holds one face only is tested for a second
-    #: face among its neighbours further than this many local spacings from
-    #: the first face's plane, plus ``noise_factor`` times the RMS height of
-    #: the first face's own neighbours above it, so that noise does not make
-    #: a second face (classify._one_face_split); 0 turns it off. Our
-    #: addition, for irregular samples, where a sample beside an edge sees
-    #: the other face's lines smeared into no cluster. The value matters
-    #: little from 0.02 to 0.2 (docs/results.md, one_face_residual); the
-    #: noise term had a factor of its own, 3, until issue 17 (2, 3 and 4
-    #: behaved alike; 2.5, the noise floor's, changes the fold scores by
-    #: +0.000 and +0.001).
-    one_face_residual: float = 0.05
-
     #: A feature's faces must meet at a dihedral angle below this (degrees;
     #: 180 turns it off): 150° is a turn of 30°, Blender's default for sharp
     #: edges. Our addition: faces that meet at nearly 180° are one surface
@@ -109,9 +96,10 @@ class Parameters:
     #: this multiple of σ; closer faces are one curved surface split by the
     #: clustering (see analysis.distinct_faces). Our addition; the paper
     #: counts clusters only. MCC does not see it (it decides edge or
-    #: corner), but the feature lines do: at 2, the edges' factor, one of
-    #: six random boxes chains into 17 lines for its 12 edges, against at
-    #: most 15 at 3 (docs/results.md, Parameter ablations of issue 17).
+    #: corner), but the feature lines do: at 2, the edges' factor, the three
+    #: random boxes of the lines report chain into 14, 14 and 15 lines for
+    #: their 12 edges, against 12, 13 and 13 at 3 (docs/results.md,
+    #: Tolerances that the data cannot choose).
     corner_min_angle_factor: float = 3.0
     #: ... and an edge needs two faces further apart than this multiple of
     #: σ. Our addition: a sample beside an edge sees one face's lines smeared
@@ -138,7 +126,7 @@ class Parameters:
     #: untouched (docs/results.md, noise_target_deg).
     noise_target_deg: float = 10.0
     denoise_k: int = 16
-    #: On every cloud that is not exact (see ``exact_line_deg``) the
+    #: On every cloud that is not exact (see ``exact_line_share``) the
     #: detections' gaps along a line are filled (core/detect/gap_fill.py): a
     #: point within ``gap_distance`` local spacings of the line of its
     #: detected neighbours (two at least), between their ends, and within
@@ -167,18 +155,13 @@ class Parameters:
     #: A cloud is exact (samples lying exactly on their surfaces, as the
     #: vertices of a CAD mesh are) when the median point of the noise sample
     #: has ``exact_line_share`` of its lines repeated: another of its lines
-    #: within ``exact_line_deg`` (two triangles in one plane). The share
+    #: within noise.EXACT_LINE_DEG (two triangles in one plane). The share
     #: matters little from 0.1 to 0.3; with any one repeated line (a share
     #: near 0) the fold scores fall by 0.08 and 0.05 (docs/results.md,
-    #: Parameter ablations of issue 17).
-    #: Noise leaves no two triangles coplanar (docs/results.md,
-    #: exact_line_deg), and an exact cloud gets no noise floor, projection
-    #: or stride: there is no noise, and what raises its ν is structure, such as a plate
-    #: two samples thick whose neighbourhoods hold both sides, or a mesh's
-    #: uneven vertices. 0.006° (1e-4 rad) is far above float32 rounding of a
-    #: coordinate (about 1e-7 of the cloud, 1e-5 of a spacing) and far below
-    #: the spread of any noise worth the name. Our addition.
-    exact_line_deg: float = 0.006
+    #: Parameter ablations of issue 17). An exact cloud gets no noise floor,
+    #: projection or stride: there is no noise, and what raises its ν is
+    #: structure, such as a plate two samples thick whose neighbourhoods hold
+    #: both sides, or a mesh's uneven vertices. Our addition.
     exact_line_share: float = 0.2
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
@@ -220,12 +203,12 @@ class Parameters:
             raise ValueError(f"min_cluster_share must be in [0, 0.5), not {self.min_cluster_share}")
         if not (isinstance(self.denoise_k, int) and self.denoise_k >= 4):
             raise ValueError(f"denoise_k must be a whole number >= 4, not {self.denoise_k}")
-        if not (0.0 <= self.exact_line_deg < 90.0 and 0.0 < self.exact_line_share <= 1.0):
-            raise ValueError("exact_line_deg must be in [0, 90) and exact_line_share in (0, 1]")
+        if not (0.0 < self.exact_line_share <= 1.0):
+            raise ValueError(f"exact_line_share must be in (0, 1], not {self.exact_line_share}")
         if not (0.0 < self.max_dihedral_deg <= 180.0):
             raise ValueError(f"max_dihedral_deg must be in (0, 180], not {self.max_dihedral_deg}")
-        if not (0.0 <= self.one_face_residual < math.inf and 0.0 <= self.noise_factor < math.inf):
-            raise ValueError("one_face_residual and noise_factor must be finite numbers >= 0")
+        if not (0.0 <= self.noise_factor < math.inf):
+            raise ValueError(f"noise_factor must be a finite number >= 0, not {self.noise_factor}")
         if not (self.edge_min_angle_factor >= 0.0 and self.corner_min_angle_factor >= 0.0):
             raise ValueError("edge_min_angle_factor and corner_min_angle_factor must be >= 0")
         if not (self.gap_distance >= 0.0 and self.gap_reach >= 0.0):
