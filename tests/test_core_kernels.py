@@ -15,7 +15,7 @@ import pytest
 from core import Parameters, detect
 from core.detect import kernels
 from core.detect.clustering import cluster_lines
-from core.detect.flatness import flat_lines, is_flat, line_deviation, mean_line_angle
+from core.detect.flatness import flat_lines, line_deviation, mean_line_angle
 from core.detect.gauss_map import (
     compiled_triangle_lines,
     pair_indices,
@@ -153,16 +153,16 @@ def test_flat_flags_by_the_mean_angle_equal_the_numpy_test(k):
     rows = np.ascontiguousarray(nbr[which, :k])
     lines, valid = triangle_lines(points, which, rows, k, 0.17)
     measure = mean_line_angle(lines, valid)
-    median_flat = is_flat(lines, valid, np.radians(13.5))
+    median_flat, _ = flat_lines(lines, valid, np.radians(13.5))
     at = np.sort(measure[median_flat & np.isfinite(measure)])[median_flat.sum() // 2]
     compiled = kernels.load()
     for threshold in (np.radians(13.5), at - 1e-9, at + 1e-9, 2.0):
         flat, by_mean = np.empty(len(which), dtype=bool), np.empty(len(which), dtype=bool)
         compiled.flat_flags(points, which, rows, k, 0.17, threshold, flat, by_mean)
-        assert (flat == is_flat(lines, valid, threshold)).all(), threshold
-        assert (by_mean == (flat & (measure < threshold))).all(), threshold
         numpy_flat, numpy_by_mean = flat_lines(lines, valid, threshold, mean=True)
-        assert (numpy_flat == flat).all() and (numpy_by_mean == by_mean).all()
+        assert (flat == numpy_flat).all(), threshold
+        assert (by_mean == (flat & (measure < threshold))).all(), threshold
+        assert (numpy_by_mean == by_mean).all()
     # The two measures differ, so the second flag says something.
     assert (median_flat & (measure >= np.radians(13.5))).any()
     assert 0 < (measure < np.radians(13.5)).sum() < len(which)

@@ -9,7 +9,7 @@ import pytest
 from core import Parameters, detect
 from core.detect.analysis import significant_clusters
 from core.detect.clustering import average_linkage_labels, cluster_lines
-from core.detect.flatness import flat_lines, is_flat, line_deviation, mean_line_angle
+from core.detect.flatness import flat_lines, line_deviation, mean_line_angle
 from core.detect.gauss_map import line_distances, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours
 from core.detect.noise import EXACT_LINE_DEG
@@ -141,13 +141,13 @@ def test_a_plane_is_flat_and_an_edge_is_not():
     plane = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
     centre = int(np.argmin(np.linalg.norm(plane, axis=1)))
     lines, valid = _lines_at(plane, centre, 20)
-    assert is_flat(lines, valid, np.radians(13.5))[0]
+    assert flat_lines(lines, valid, np.radians(13.5))[0][0]
     assert line_deviation(lines, valid, 0.75)[0] < 1e-6
 
     points, truth = shapes.cube(20)
     edge = int(np.flatnonzero(truth & (np.abs(points[:, 0]) < 0.03))[0])
     lines, valid = _lines_at(points, edge, 20)
-    assert not is_flat(lines, valid, np.radians(13.5))[0]
+    assert not flat_lines(lines, valid, np.radians(13.5))[0][0]
 
 
 def _uneven_crease(ratio, interior_deg=120.0, length=40, width=12):
@@ -178,7 +178,7 @@ def test_a_crease_seen_mostly_from_one_face_is_not_flat_by_the_mean(monkeypatch)
     threshold = np.radians(Parameters().flatness_deg)
     assert line_deviation(lines, valid)[0] < threshold < mean_line_angle(lines, valid)[0]
     by_median, by_mean = flat_lines(lines, valid, threshold, mean=True)
-    assert is_flat(lines, valid, threshold)[0] and by_median[0] and not by_mean[0]
+    assert by_median[0] and not by_mean[0]
 
     firsts, tested = [], {}
     real_classify, real_ensure = detector.classify_points, adaptive.LevelCache.ensure

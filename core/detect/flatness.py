@@ -110,17 +110,12 @@ def mean_line_angle(lines: np.ndarray, valid: np.ndarray,
     return np.where(count >= 3, total / np.maximum(count, 1), np.inf)
 
 
-def is_flat(lines: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
-    """(B,) True where the neighbourhood passes the flatness test: the lines'
-    median angle to their principal axis (:func:`line_deviation`) below
-    ``threshold`` (radians)."""
-    return line_deviation(lines, valid) < threshold
-
-
 def flat_lines(lines: np.ndarray, valid: np.ndarray, threshold: float,
                mean: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """The numpy twin of :func:`flat_points`, from the lines themselves:
-    (B,) is_flat by the median and, with ``mean``, (B,) where the lines are
+    (B,) True where the neighbourhood passes the flatness test, the lines'
+    median angle to their principal axis (:func:`line_deviation`) below
+    ``threshold`` (radians); and with ``mean``, (B,) where the lines are
     flat by their mean angle too (else None), from one principal axis."""
     cos = _axis_cosines(lines, valid)
     by_median = _angle_at(*_sorted_cosines(lines, valid, cos), 0.5) < threshold
@@ -132,8 +127,8 @@ def flat_lines(lines: np.ndarray, valid: np.ndarray, threshold: float,
 def flat_points(compiled, points: np.ndarray, centres: np.ndarray, neighbours: np.ndarray,
                 k: int, min_sine: float, threshold: float,
                 mean: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-    """(B,) is_flat of the lines of points ``centres`` over their k nearest
-    ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
+    """(B,) :func:`flat_lines` of the lines of points ``centres`` over their k
+    nearest ``neighbours`` (B, >= k), by the compiled kernel ``compiled``
     (core/detect/kernels.py), which builds the lines as gauss_map.triangle_lines
     does and compares their median angle with ``threshold`` by counting the
     lines within it (numba_kernels.flat_flags); and with ``mean``, (B,)
