@@ -16,7 +16,7 @@ two-sheeted surface. Two measures over the ``k`` nearest neighbours find
 it without the triangles:
 
 - one-sided: the neighbours' centroid lies off the point, in the plane of
-  their least principal direction, by at least ``min_offset`` of their RMS
+  their least principal direction, by at least MIN_OFFSET of their RMS
   radius in that plane (0 inside a sheet, 0.75 on the straight border of a
   uniformly sampled one: a half disc of radius R has its centroid 4R/3π
   from the point and an RMS radius of 0.566 R about it);
@@ -98,18 +98,17 @@ def _plane_moments(points: np.ndarray, nb: np.ndarray):
     return offset, ratio
 
 
-def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float = MIN_OFFSET,
-                min_density_ratio: float = MIN_DENSITY_RATIO,
+def fold_points(points: np.ndarray, tree: cKDTree, k: int,
                 tick: Optional[Callable[[float], None]] = None,
                 workers: Optional[int] = None,
                 rows: Optional[np.ndarray] = None) -> np.ndarray:
     """(N,) bool: the points on the rim of a two-sheeted surface.
 
     points (N, 3), any unit (all measures are scale-free); tree: their
-    kd-tree; k: neighbours per point; min_offset: the one-sidedness needed
-    (in-plane centroid offset over RMS radius); min_density_ratio: the
-    two-sheet test, on the median over the point's neighbours. tick: called
-    with the fraction done between blocks; workers: threads
+    kd-tree; k: neighbours per point. The one-sidedness needed (in-plane
+    centroid offset over RMS radius) is MIN_OFFSET, the two-sheet test's
+    bound on the median over the point's neighbours MIN_DENSITY_RATIO.
+    tick: called with the fraction done between blocks; workers: threads
     (core/threads.worker_count); rows: each point's k + 1 nearest, itself
     first, if the caller has them (the tree's query otherwise).
     """
@@ -153,11 +152,11 @@ def fold_points(points: np.ndarray, tree: cKDTree, k: int, min_offset: float = M
         offset[block], ratio[block] = off, rat
 
     for_each_block(measure, range(0, n, BLOCK), workers)
-    candidates = np.flatnonzero(offset >= min_offset)
+    candidates = np.flatnonzero(offset >= MIN_OFFSET)
     for start in range(0, candidates.size, BLOCK):
         if tick is not None:
             tick(0.8 + 0.2 * start / candidates.size)
         c = candidates[start:start + BLOCK]
         around = neighbours[c]
-        out[c] = np.median(ratio[around], axis=1) >= min_density_ratio
+        out[c] = np.median(ratio[around], axis=1) >= MIN_DENSITY_RATIO
     return out
