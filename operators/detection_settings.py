@@ -110,6 +110,9 @@ _ADVANCED = (
      "A cloud is exact when its median point has this share of its lines repeated"),
     ("min_triangle_sine", "Min Triangle Sine", dict(min=0.0, max=0.99),
      "Drop triangles whose angle at the point has a sine below this (near-collinear)"),
+    ("scales", "Scales", dict(min=1, max=3),
+     "Run at this many neighbourhood sizes (k, k·√2, 2k) and keep the points most of them "
+     "find: better on noisy scans, several times slower (1: the paper's one k)"),
 )
 
 

@@ -30,13 +30,15 @@ class LevelCache:
     """Each point's test result at each level of the (k, σ) schedule, computed on demand.
 
     ``levels`` are the (k, σ) actually used, σ raised to the noise floor;
-    ``workers`` the threads of the tests (core/threads.worker_count).
+    ``workers`` the threads of the tests (core/threads.worker_count);
+    ``line_budget`` the most lines a test clusters (classify.clustered_lines).
     """
 
     def __init__(self, points, neighbours, spacing, levels, params: Parameters, progress: Progress,
-                 workers: int | None = None):
+                 workers: int | None = None, line_budget: int | None = None):
         self.points, self.neighbours, self.spacing = points, neighbours, spacing
         self.params, self.progress, self.workers = params, progress, workers
+        self.line_budget = line_budget
         self.levels = levels
         n, L = len(points), len(self.levels)
         self.known = np.zeros((L, n), dtype=bool)
@@ -56,7 +58,8 @@ class LevelCache:
             k, sigma = self.levels[level]
             self.store(level, todo, classify_points(self.points, self.neighbours, self.spacing, todo,
                                                 k, sigma, self.params, self.progress,
-                                                workers=self.workers))
+                                                workers=self.workers,
+                                                line_budget=self.line_budget))
 
 
 def refine(cache: LevelCache, candidates: np.ndarray, accepted: np.ndarray,

@@ -6,6 +6,7 @@ blocks of points so that memory stays bounded whatever the cloud's size.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -87,11 +88,34 @@ def block_size(k: int, m: int | None = None, workers: int | None = None) -> int:
     return step
 
 
+def clustered_lines(k: int, budget: int | None) -> np.ndarray | None:
+    """(k(k−1)/2,) bool, the lines of a neighbourhood of k that the
+    clustering takes when it may take at most ``budget`` of them, or None
+    for all: a fixed random choice per k (the same pairs of neighbours for
+    every point), so a larger scale of the vote (core/detect/scale_vote.py)
+    clusters as many lines as the smallest does. The flatness test still
+    reads all of them."""
+    n = k * (k - 1) // 2
+    if budget is None or n <= budget:
+        return None
+    return _kept_lines(k, budget)
+
+
+@lru_cache(maxsize=64)
+def _kept_lines(k: int, budget: int) -> np.ndarray:
+    n = k * (k - 1) // 2
+    keep = np.zeros(n, dtype=bool)
+    keep[np.random.default_rng(k).choice(n, size=budget, replace=False)] = True
+    keep.flags.writeable = False
+    return keep
+
+
 def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndarray,
                 which: np.ndarray, k: int, sigma: float, params: Parameters,
                 progress: Progress, flatness: float | None = None,
                 workers: int | None = None, flat_only: bool = False,
-                mean_flatness: bool = False) -> Classification:
+                mean_flatness: bool = False,
+                line_budget: int | None = None) -> Classification:
     """Test the points ``which`` (M,) at neighbourhood size k and sensitivity σ.
 
     points (N, 3) float64 in the normalised frame; neighbours (N, >= k);
@@ -104,7 +128,8 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     too; one that passes by their median only is deferred, neither flat nor
     clustered (core/detect/flatness.py says why). workers: threads
     (core/threads.worker_count); the blocks write their own slices, so the
-    result does not depend on it.
+    result does not depend on it. line_budget: the most lines a point's
+    clustering takes (:func:`clustered_lines`), None for all.
     """
     m = len(which)
     feat = np.zeros(m, dtype=bool)
@@ -119,7 +144,9 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     def run(block):
         progress.tick(block[0] / max(m, 1))
         _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
-                        flatness, out, flat_only, mean_flatness)
+                        flatness, out, flat_only, mean_flatness, keep)
+
+    keep = clustered_lines(k, line_budget)
 
     for_each_block(run, blocks, workers)
     kind[~feat] = KIND_NONE
@@ -139,8 +166,9 @@ def _store_flat(result: Classification, sel: slice, by_median: np.ndarray,
 
 def _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
                     flatness, result: Classification, flat_only: bool = False,
-                    mean_flatness: bool = False) -> None:
-    """classify_points on which[start:stop], written into result's arrays."""
+                    mean_flatness: bool = False, keep: np.ndarray | None = None) -> None:
+    """classify_points on which[start:stop], written into result's arrays;
+    keep: the lines the clustering takes (:func:`clustered_lines`)."""
     start, stop = block
     sel = slice(start, stop)
     centres = which[sel]
@@ -169,6 +197,9 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
             if not todo.size or flat_only:
                 return
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
+    if keep is not None:
+        # Left out as invalid lines are: no cluster, no vote for a face.
+        valid &= keep
     labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
     out = np.arange(sel.start, sel.stop)[todo]
     _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma, params, result,

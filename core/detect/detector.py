@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
 import numpy as np
@@ -19,7 +19,7 @@ import numpy as np
 from ..memory import check_fits
 from ..progress import Cancelled, Progress
 from ..threads import worker_count
-from . import kernels
+from . import kernels, scale_vote
 from .adaptive import LevelCache, refine
 from .analysis import KIND_CORNER, KIND_EDGE
 from .classify import classify_points
@@ -253,11 +253,44 @@ def detect(points, params: Parameters = Parameters(),
     (core/threads.worker_count); the result is the same for any count.
     tuning: also find each point's answer at every σ from σ/2 to 2σ, for
     live tuning (core/detect/tuning.py), into ``DetectionResult.tuning``.
+    With ``params.scales`` above 1 the detector runs at each of
+    ``params.scale_ks()`` and a point is a feature where more than half of
+    the runs find it (core/detect/scale_vote.py); live tuning then moves the
+    σ of the smallest k's run.
     Raises ValueError (one line) for bad input: wrong shape, non-finite
-    coordinates, fewer than k+1 points, bad parameters.
+    coordinates, fewer than k+1 points (of the largest k), bad parameters.
     """
     t0 = time.perf_counter()
     params = params.validated()
+    if params.scales == 1:
+        return _detect_at(points, params, progress, cancel, workers, tuning, t0)
+    given = check_points(points)
+    if len(given) < params.largest_k() + 1:
+        raise ValueError(f"the cloud has {len(given)} point(s); scales = {params.scales} runs "
+                         f"k = {params.largest_k()}, which needs at least "
+                         f"{params.largest_k() + 1}")
+    ks = params.scale_ks()
+    budget = ks[0] * (ks[0] - 1) // 2
+    runs = []
+    for (lo, hi), k in zip(scale_vote.run_spans(len(ks)), ks):
+        share = None if progress is None else (lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f))
+        runs.append(_detect_at(given, replace(params, k=k, scales=1), share, cancel, workers,
+                               tuning and k == ks[0], t0,
+                               line_budget=None if k == ks[0] else budget))
+    feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs)
+    swept = runs[0].tuning
+    if swept is not None:
+        swept = scale_vote.combined_tuning(swept, runs, feature, kind, angle)
+    return DetectionResult(is_feature=feature, kind=kind, angle=angle, k=k_used,
+                           sigma=sigma_used, seconds=time.perf_counter() - t0, params=params,
+                           tuning=swept)
+
+
+def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bool, t0: float,
+               line_budget: Optional[int] = None) -> DetectionResult:
+    """:func:`detect` at the one neighbourhood size ``params.k`` (params
+    validated, scales 1 or a run of the vote); line_budget: the most lines
+    a test clusters (classify.clustered_lines), None for all."""
     given = check_points(points)
     if len(given) < params.k + 1:
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
@@ -331,7 +364,7 @@ def detect(points, params: Parameters = Parameters(),
     mean_flatness = (params.method == "adaptive" and not projected
                      and floor_sigma <= np.radians(params.flatness_deg))
     prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
-    cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers)
+    cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers, line_budget)
     everyone = np.arange(n)
     low, high = _tuning_range(params, floor_sigma)
     flips = None
@@ -349,7 +382,7 @@ def detect(points, params: Parameters = Parameters(),
     else:
         first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
                                 levels[0][1], params, prog, flatness=flatness, workers=workers,
-                                mean_flatness=mean_flatness)
+                                mean_flatness=mean_flatness, line_budget=line_budget)
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)

@@ -15,6 +15,9 @@ import math
 from dataclasses import dataclass
 
 METHODS = ("adaptive", "global")
+#: The largest neighbourhood any test takes, and the most scales that vote.
+MAX_K = 64
+MAX_SCALES = 3
 
 
 @dataclass(frozen=True)
@@ -170,12 +173,22 @@ class Parameters:
     #: docs/results.md, Parameter ablations of issue 17).
     min_triangle_sine: float = 0.17  # sin 10°
 
+    # ---- agreement over neighbourhood sizes (core/detect/scale_vote.py; ours)
+    #: The detector runs at this many neighbourhood sizes, k, k·√2 and 2k, and a
+    #: point is a feature where more than half of them find it (1: the paper's
+    #: single k). At 3 both folds of the development corpus gain held out
+    #: (fold A 0.480 → 0.515, B 0.466 → 0.480), most at 0.4 % and 0.8 %
+    #: noise, for several times the time; clean ABC loses (0.873 → 0.854).
+    #: The larger sizes cluster as many lines as k does (docs/results.md,
+    #: Agreement over neighbourhood sizes).
+    scales: int = 1
+
     def validated(self) -> "Parameters":
         """Return self, or raise ValueError with a one-line reason."""
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not '{self.method}'")
-        if not (isinstance(self.k, int) and 3 <= self.k <= 64):
-            raise ValueError(f"k must be a whole number from 3 to 64, not {self.k}")
+        if not (isinstance(self.k, int) and 3 <= self.k <= MAX_K):
+            raise ValueError(f"k must be a whole number from 3 to {MAX_K}, not {self.k}")
         if not (0.0 < self.sigma <= math.pi / 2):
             raise ValueError(f"sigma must be in (0, π/2] radians, not {self.sigma}")
         if self.method == "adaptive" and (not (0.0 < self.sigma_max <= math.pi / 2)
@@ -219,12 +232,25 @@ class Parameters:
             raise ValueError("min_candidate_neighbours must be a whole number >= 0")
         if not (0.0 < self.noise_quantile < 1.0):
             raise ValueError(f"noise_quantile must be in (0, 1), not {self.noise_quantile}")
+        if not (isinstance(self.scales, int) and 1 <= self.scales <= MAX_SCALES):
+            raise ValueError(f"scales must be a whole number from 1 to {MAX_SCALES}, not {self.scales}")
+        if self.largest_k() > MAX_K:
+            raise ValueError(f"scales = {self.scales} runs up to k = {self.largest_k()}, above "
+                             f"{MAX_K}: lower k to at most {self.k * MAX_K // self.largest_k()}")
         for field in dataclasses.fields(self):
             # The rest: counts, shares, factors and lengths, none negative.
             value = getattr(self, field.name)
             if isinstance(value, (int, float)) and not value >= 0:
                 raise ValueError(f"{field.name} must be a number >= 0, not {value}")
         return self
+
+    def scale_ks(self) -> list[int]:
+        """The neighbourhood sizes that vote (``scales``): k·2^(i/2), rounded,
+        for i below ``scales``, so each is √2 times the last."""
+        return [int(round(self.k * 2.0 ** (i / 2))) for i in range(self.scales)]
+
+    def largest_k(self) -> int:
+        return self.scale_ks()[-1]
 
     def levels(self) -> list[tuple[int, float]]:
         """The (k, σ) schedule of the refinement (§4.3): level 0 is (k, σ), each

@@ -1,0 +1,88 @@
+"""Agreement over neighbourhood sizes: the detector at k, k·√2 and 2k, and
+a point is a feature where more than half of the runs find it.
+
+The paper fixes one start k (§5: "σ = 0.1 and k = 20 are good initial
+values") and the refinement only shrinks it (§4.3). Under noise a single
+neighbourhood size errs both ways: a small one sees the noise's tilt in
+its triangles, a large one spans two nearby features. Their errors fall on
+different points, so the points most sizes agree on are the better answer
+(docs/results.md, Agreement over neighbourhood sizes: on the development
+corpus fold A 0.480 → 0.515 and fold B 0.466 → 0.480, each held out).
+
+Each run is the whole detector at its k (``Parameters.scale_ks``), its noise
+floor, projection and refinement included. The larger runs cluster only as
+many lines as the smallest k has (classify.clustered_lines): the distance
+matrices of the clustering grow with the square of the lines, and the vote
+scores the same with the smaller sets.
+
+Arrays in, arrays out: the functions below combine finished runs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tuning import Tuning, gather
+
+#: Each run's share of the progress bar, smallest k first: their measured
+#: shares of the vote's time at k = 20 on bench/speed.py's 100k clouds (the
+#: larger runs on 190 lines; light and scanner noise alike within a few
+#: points). Fewer scales take the first shares, rescaled.
+RUN_SHARES = (0.17, 0.3, 0.53)
+
+
+def majority(count: int) -> int:
+    """The runs that must find a point: more than half of ``count``."""
+    return count // 2 + 1
+
+
+def run_spans(count: int) -> list[tuple[float, float]]:
+    """[start, end) of each of ``count`` runs on the progress bar."""
+    shares = np.asarray(RUN_SHARES[:count], dtype=np.float64)
+    edges = np.concatenate([[0.0], np.cumsum(shares / shares.sum())])
+    edges[-1] = 1.0
+    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def combine(runs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The vote of finished runs (core/detect/detector.DetectionResult each,
+    smallest k first, the same N points in the same order).
+
+    Returns (is_feature, kind, angle, k, sigma), (N,) each: features where
+    more than half of the runs find the point; each one's kind, dihedral
+    angle, k and σ are those of the first run, smallest k first, that found
+    it (0, 180, 0 and 0 elsewhere, as a single run reports them).
+    """
+    found = np.stack([r.is_feature for r in runs])                   # (R, N)
+    feature = found.sum(axis=0) >= majority(len(runs))
+    first = np.argmax(found, axis=0)                                  # first finder (0 if none)
+    cols = np.arange(found.shape[1])
+
+    def pick(name, empty, dtype):
+        values = np.stack([getattr(r, name) for r in runs])[first, cols]
+        return np.where(feature, values, empty).astype(dtype)
+
+    return (feature, pick("kind", 0, np.int8), pick("angle", 180.0, np.float32),
+            pick("k", 0, np.int16), pick("sigma", 0.0, np.float32))
+
+
+def combined_tuning(tuning: Tuning, runs: list, feature: np.ndarray, kind: np.ndarray,
+                    angle: np.ndarray) -> Tuning:
+    """The vote's answer over the σ range of the smallest run's ``tuning``
+    (core/detect/tuning.py): the slider moves that run's σ only, the larger
+    runs' answers stay as they are. So a point whose larger runs alone decide
+    the vote keeps its answer, and one where the smallest run casts the
+    deciding vote follows that run's flips. feature, kind, angle (N,): the
+    vote's (:func:`combine`), whose kind and angle a point takes where it is
+    a feature of the vote; elsewhere the smallest run's tuning gives them."""
+    others = np.stack([r.is_feature for r in runs[1:]]).sum(axis=0)
+    need = majority(len(runs))
+    follows = others == need - 1
+    base = np.where(follows, tuning.base, others >= need)
+    count = np.diff(tuning.offsets).astype(np.int64)
+    keep = follows[tuning.points]
+    owner, flip = gather(tuning.offsets[:-1][keep], count[keep])
+    point = tuning.points[keep][owner]
+    return Tuning.from_flips(base, np.where(feature, kind, tuning.kind),
+                             np.where(feature, angle, tuning.angle), point,
+                             tuning.flips[flip], tuning.sigma, tuning.method, tuning.floor)

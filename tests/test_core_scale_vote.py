@@ -1,0 +1,122 @@
+"""Agreement over neighbourhood sizes (core/detect/scale_vote.py): the
+detector at k, k·√2 and 2k, a point a feature where most runs find it."""
+
+import os
+import sys
+from itertools import pairwise
+
+import numpy as np
+import pytest
+
+from core import Parameters, detect
+from core.detect.classify import clustered_lines
+from core.detect.detector import _detect_at
+from core.detect.scale_vote import combine, majority, run_spans
+from core.evaluation import shapes
+from core.evaluation.metrics import precision_recall_mcc
+from testdata import REPO
+
+sys.path.insert(0, os.path.join(REPO, "bench"))
+import corpus  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def noisy_hole():
+    """The cube with a hole, moved along its true normals by Gaussian noise
+    of σ = 0.8 % of its diagonal (the development corpus's noise, PCEDNet's
+    model at twice its level)."""
+    points, truth = shapes.cube_with_hole()
+    normals = corpus._cube_with_hole_normals(points)
+    return corpus.along_normals(points, normals, 0.8, np.random.default_rng(1)), truth
+
+
+@pytest.fixture(scope="module")
+def voted(noisy_hole):
+    points, _ = noisy_hole
+    seen = []
+    result = detect(points, Parameters(scales=3), progress=seen.append, tuning=True)
+    return result, seen
+
+
+def test_the_sizes_grow_by_root_two_and_most_runs_decide():
+    assert Parameters(scales=3).scale_ks() == [20, 28, 40]
+    assert Parameters(k=16, scales=2).scale_ks() == [16, 23]
+    assert Parameters().scale_ks() == [20]
+    assert [majority(n) for n in (1, 2, 3)] == [1, 2, 2]
+    spans = run_spans(3)
+    assert spans[0][0] == 0.0 and spans[-1][1] == 1.0
+    assert all(a[1] == b[0] for a, b in pairwise(spans))
+
+
+def test_the_vote_is_the_majority_of_its_runs(noisy_hole, voted):
+    """Each run is the whole detector at its k, the larger ones clustering
+    190 of their lines (k = 20's count); the vote keeps the points two of
+    the three find, with the kind, angle and k of the first that found
+    them."""
+    points, _ = noisy_hole
+    result, seen = voted
+    p = Parameters()
+    runs = [_detect_at(points, p, None, None, None, False, 0.0)]
+    for k in (28, 40):
+        runs.append(_detect_at(points, Parameters(k=k), None, None, None, False, 0.0,
+                               line_budget=190))
+    found = np.stack([r.is_feature for r in runs]).sum(axis=0)
+    assert np.array_equal(result.is_feature, found >= 2)
+    # The runs disagree on many points, so the vote is no copy of one of them.
+    assert ((found == 1) | (found == 2)).sum() > 0.2 * result.is_feature.sum()
+    first = np.where(runs[0].is_feature, 20, np.where(runs[1].is_feature, 28, 40))
+    assert np.array_equal(result.k > 0, result.is_feature)
+    f = result.is_feature
+    assert (np.where(first[f] == 20, result.k[f] <= 20, True)).all()
+    assert (result.kind[f] > 0).all() and (result.angle[~f] == 180).all()
+    assert result.params.scales == 3
+    assert seen[-1] == 1.0 and all(b >= a for a, b in pairwise(seen))
+
+
+def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
+    """At 0.8 % noise the vote's MCC is above the single run's (0.591 and
+    0.643 when this was written; at 0.4 % the two are within 0.03: 0.850
+    and 0.824)."""
+    points, truth = noisy_hole
+    single = precision_recall_mcc(detect(points).is_feature, truth)[2]
+    vote = precision_recall_mcc(voted[0].is_feature, truth)[2]
+    assert vote > single + 0.02
+
+
+def test_live_tuning_of_the_vote_moves_the_smallest_runs_sigma():
+    """The slider re-derives the vote with the smallest run's answer at its
+    σ: where the larger runs agree the answer stays, where they split it is
+    the smallest run's own tuned answer."""
+    points, _ = shapes.random_box(4000, seed=3)
+    points = shapes.jitter(points, 0.3, seed=3)
+    result = detect(points, Parameters(scales=3), tuning=True)
+    small = detect(points, tuning=True)
+    larger = [_detect_at(points, Parameters(k=k), None, None, None, False, 0.0, line_budget=190)
+              for k in (28, 40)]
+    split = larger[0].is_feature != larger[1].is_feature
+    agreed = larger[0].is_feature & larger[1].is_feature
+    t, ts = result.tuning, small.tuning
+    assert np.array_equal(t.features(result.params.sigma), result.is_feature)
+    moved = 0
+    for sigma in np.linspace(t.low, t.high, 7):
+        here = t.features(sigma)
+        assert np.array_equal(here[split], ts.features(sigma)[split])
+        assert here[agreed].all() and not here[~split & ~agreed].any()
+        moved += (here != result.is_feature).sum()
+    assert moved > 0
+
+
+def test_a_larger_size_clusters_a_fixed_choice_of_its_lines():
+    keep = clustered_lines(40, 190)
+    assert keep.shape == (780,) and keep.sum() == 190
+    assert np.array_equal(keep, clustered_lines(40, 190))
+    assert clustered_lines(20, 190) is None and clustered_lines(28, None) is None
+
+
+def test_bad_scales_are_refused_with_a_reason():
+    with pytest.raises(ValueError, match="scales must be"):
+        Parameters(scales=4).validated()
+    with pytest.raises(ValueError, match="lower k to at most 32"):
+        Parameters(k=40, scales=3).validated()
+    with pytest.raises(ValueError, match="k = 40, which needs at least 41"):
+        detect(np.random.default_rng(0).random((30, 3)), Parameters(scales=3))
