@@ -11,7 +11,7 @@ import pytest
 from core import Parameters, detect
 from core.detect.classify import clustered_lines
 from core.detect.detector import _detect_at
-from core.detect.scale_vote import combine, majority, run_spans
+from core.detect.scale_vote import majority, run_spans
 from core.evaluation import shapes
 from core.evaluation.metrics import precision_recall_mcc
 from testdata import REPO

@@ -272,7 +272,7 @@ def detect(points, params: Parameters = Parameters(),
     ks = params.scale_ks()
     budget = ks[0] * (ks[0] - 1) // 2
     runs = []
-    for (lo, hi), k in zip(scale_vote.run_spans(len(ks)), ks):
+    for (lo, hi), k in zip(scale_vote.run_spans(len(ks)), ks, strict=True):
         share = None if progress is None else (lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f))
         runs.append(_detect_at(given, replace(params, k=k, scales=1), share, cancel, workers,
                                tuning and k == ks[0], t0,

@@ -41,7 +41,7 @@ def run_spans(count: int) -> list[tuple[float, float]]:
     shares = np.asarray(RUN_SHARES[:count], dtype=np.float64)
     edges = np.concatenate([[0.0], np.cumsum(shares / shares.sum())])
     edges[-1] = 1.0
-    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
 def combine(runs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
