@@ -4,6 +4,7 @@ processes on the same files, in the same run. Prints tables; not a timed test.
     .venv/bin/python bench/speed.py [--sizes 100000,300000,1000000]
                                     [--noise light,scanner] [--method adaptive|global]
                                     [--threads N] [--scaling N] [--agreement-up-to N]
+                                    [--scales N]
 
 The clouds: the cube with a cylindrical hole (core/evaluation/shapes.py),
 grid-sampled to about N points, with one of two noises:
@@ -24,6 +25,8 @@ is each process's own high-water mark (bench/child_peak.py). Before the rows,
 the kernels are compiled into a fresh cache folder, and that first run's
 extra time is printed: what a user's first session pays once.
 
+``--scales N`` times the detector with its vote over N neighbourhood sizes
+(core/detect/scale_vote.py; 1, the default, is the paper's single k).
 ``--scaling N`` times the detector at 1, 2 and every thread on the scanner
 cloud of N points and checks that the flags are identical.
 ``--agreement-up-to N`` adds, up to N points, the in-process comparison of
@@ -83,8 +86,10 @@ def whole_process(args: list[str], env: dict | None = None, repeat: int = 1) -> 
 
 
 def ours(path: str, out: str, method: str, threads: int | None, env: dict,
-         repeat: int = 1) -> tuple[float, float]:
+         repeat: int = 1, scales: int = 1) -> tuple[float, float]:
     args = ["-m", "core", "detect", path, "--out", out, "--quiet", "--method", method]
+    if scales != 1:
+        args += ["--scales", str(scales)]
     if threads:
         args += ["--threads", str(threads)]
     return whole_process(args, env, repeat)
@@ -156,6 +161,8 @@ def main(argv=None) -> int:
                         help="time 1, 2 and every thread on the scanner cloud of N points")
     parser.add_argument("--agreement-up-to", type=int, default=0, metavar="N",
                         help="compare compiled, numpy and reference flags up to N points")
+    parser.add_argument("--scales", type=int, default=1,
+                        help="neighbourhood sizes that vote (Parameters.scales; 1)")
     parser.add_argument("--one", nargs=4, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
@@ -171,7 +178,7 @@ def main(argv=None) -> int:
     from core.threads import available_cores
     print(f"# {platform.processor() or platform.machine()}, {available_cores()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}, method {args.method}, "
-          f"threads {args.threads or 'all'}")
+          f"threads {args.threads or 'all'}, scales {args.scales}")
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, PYTHONPATH=REPO)
         env[kernels.CACHE_ENV] = os.path.join(tmp, "kernels")
@@ -183,7 +190,7 @@ def main(argv=None) -> int:
             for n in sizes:
                 path, count, amplitude = write_cloud(tmp, n, noise)
                 t_ours, m_ours = ours(path, os.path.join(tmp, "ours.npy"), args.method,
-                                      args.threads, env, args.repeat)
+                                      args.threads, env, args.repeat, args.scales)
                 t_pca, m_pca = pca(path, os.path.join(tmp, "pca.npy"), env, args.repeat)
                 print(f"| {noise} | {count:,} | {amplitude:.2f} | {t_ours:.2f} | {t_pca:.2f} | "
                       f"{t_ours / t_pca:.1f}× | {m_ours:,.0f} | {m_pca:,.0f} |", flush=True)

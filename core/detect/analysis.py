@@ -71,10 +71,12 @@ def counted_sizes(sizes: np.ndarray, valid: np.ndarray, min_share: float,
 
 
 def face_votes(labels: np.ndarray, valid: np.ndarray, top: np.ndarray,
-               top_ok: np.ndarray, k: int) -> np.ndarray:
-    """(B, k, m) how many of each neighbour's lines fall in each of the top clusters."""
+               top_ok: np.ndarray, k: int, pairs=None) -> np.ndarray:
+    """(B, k, m) how many of each neighbour's lines fall in each of the top
+    clusters; pairs: (I, J) of the lines, None for all of
+    gauss_map.pair_indices(k)."""
     B = labels.shape[0]
-    I, J = pair_indices(k)
+    I, J = pair_indices(k) if pairs is None else pairs
     member = (labels[:, :, None] == top[:, None, :]) & valid[:, :, None] & top_ok[:, None, :]
     member = member.astype(np.float64)                                     # (B, n, m)
     votes = np.zeros((B, k, top.shape[1]))

@@ -197,22 +197,28 @@ def _classify_block(points, neighbours, spacing, which, block, k, sigma, params,
             if not todo.size or flat_only:
                 return
             lines, valid, nbr, centres = lines[todo], valid[todo], nbr[todo], centres[todo]
+    pairs = None
     if keep is not None:
-        # Left out as invalid lines are: no cluster, no vote for a face.
-        valid &= keep
+        # The same lines in the same order, fewer of them: what the
+        # clustering and the analysis pay for is the lines they get.
+        lines, valid = lines[:, keep], valid[:, keep]
+        I, J = pair_indices(k)
+        pairs = I[keep], J[keep]
     labels = cluster_lines(lines, valid, sigma, tick=progress.tick)
     out = np.arange(sel.start, sel.stop)[todo]
     _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma, params, result,
-             progress)
+             progress, pairs=pairs)
 
 
 def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
              params: Parameters, result: Classification, progress: Progress,
-             separations: np.ndarray | None = None) -> None:
+             separations: np.ndarray | None = None, pairs=None) -> None:
     """The cluster analysis (§3, Analysis) of B tested points from their
     clusters: nbr (B, k) and centres (B,) as tested, lines and valid (B, n)
     their Gauss maps, labels (B, n) the clusters at σ (a float, or (B,) one
     per point); writes the features into result's arrays at ``out`` (B,).
+    pairs: (I, J), each (n,), the neighbours of each line's triangle, where
+    the lines are not all of gauss_map.pair_indices(k) (clustered_lines).
 
     separations (B, separation_columns(params)), when given, gets each point's angles
     between its candidate faces' directions (radians, NaN for none): the
@@ -222,7 +228,7 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
     compiled = kernels.load(progress.tick)
     if compiled is not None and len(centres):
         _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, labels, out, k,
-                          sigma, params, result, separations)
+                          sigma, params, result, separations, pairs)
         return
     # One cluster more than the maximum is kept, since the face test below
     # may still drop one.
@@ -235,7 +241,7 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
             progress.tick()
             split = _one_face_split(points, nbr[one], centres[one], spacing, labels[one],
                                     valid[one], top[one], top_ok[one], out[one], k,
-                                    _rows(sigma, one), params, result, progress)
+                                    _rows(sigma, one), params, result, progress, pairs)
             if separations is not None:
                 separations[one, 0] = split
     h = np.flatnonzero((count >= 2) & (count <= params.max_clusters + 1))
@@ -246,7 +252,7 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
     # promise.
     progress.tick()
     offsets = points[nbr[h]] - points[centres[h]][:, None, :]
-    votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k)
+    votes = face_votes(labels[h], valid[h], top[h], top_ok[h], k, pairs)
     faces = top_ok[h] & face_members_ok(votes, 2)
     normals = face_normals(lines[h], valid[h], labels[h], top[h])
     if separations is not None:
@@ -270,10 +276,10 @@ def _analyse(points, spacing, nbr, centres, lines, valid, labels, out, k, sigma,
 
 def _analyse_compiled(compiled, points, spacing, nbr, centres, lines, valid, labels, out, k,
                       sigma, params: Parameters, result: Classification,
-                      separations: np.ndarray | None) -> None:
+                      separations: np.ndarray | None, pairs=None) -> None:
     """_analyse by the compiled kernel (core/detect/numba_analysis.py): the
     same features, kinds and angles, one point at a time."""
-    I, J = pair_indices(k)
+    I, J = pair_indices(k) if pairs is None else pairs
     B = len(centres)
     with_separations = separations is not None
     compiled.analyse_points(
@@ -355,8 +361,8 @@ def _creases(offsets, normals, edge_faces, votes, hit, params: Parameters):
 
 
 def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, out, k, sigma,
-                    params: Parameters, result: Classification, progress: Progress
-                    ) -> np.ndarray:
+                    params: Parameters, result: Classification, progress: Progress,
+                    pairs=None) -> np.ndarray:
     """The points whose Gauss map holds one face only, tested for a second
     face among the neighbours off that face's plane. Our addition, for
     irregular samples (ONE_FACE_MARGIN).
@@ -378,7 +384,7 @@ def _one_face_split(points, nbr, centres, spacing, labels, valid, top, top_ok, o
     against.
     """
     offsets = points[nbr] - points[centres][:, None, :]                     # (B, k, 3)
-    votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k)
+    votes = face_votes(labels, valid, top[:, :1], top_ok[:, :1], k, pairs)
     member, normal, offset, usable = face_planes(offsets, votes, top_ok[:, :1], 2)
     h = spacing[centres]
     height = np.abs(np.einsum("bkd,bd->bk", offsets, normal[:, 0]) - offset[:, :1])
