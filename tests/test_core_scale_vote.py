@@ -55,13 +55,13 @@ def test_the_vote_is_the_majority_of_its_runs(noisy_hole, voted):
     them."""
     points, _ = noisy_hole
     result, seen = voted
-    p = Parameters()
-    runs = [_detect_at(points, p, None, None, None, False, 0.0)]
-    for k in (28, 40):
-        runs.append(_detect_at(points, Parameters(k=k), None, None, None, False, 0.0,
-                               line_budget=190))
+    runs, skip = _runs(points)
     found = np.stack([r.is_feature for r in runs]).sum(axis=0)
-    assert np.array_equal(result.is_feature, found >= 2)
+    assert np.array_equal(result.is_feature, (found >= 2) & ~skip)
+    # The larger runs do not test the smallest run's flat points, and find
+    # none of them (the gap fill may still add one).
+    assert skip.mean() > 0.5
+    assert (runs[1].is_feature[skip].mean() < 0.01) and (runs[2].is_feature[skip].mean() < 0.01)
     # The runs disagree on many points, so the vote is no copy of one of them.
     assert ((found == 1) | (found == 2)).sum() > 0.2 * result.is_feature.sum()
     first = np.where(runs[0].is_feature, 20, np.where(runs[1].is_feature, 28, 40))
@@ -71,6 +71,18 @@ def test_the_vote_is_the_majority_of_its_runs(noisy_hole, voted):
     assert (result.kind[f] > 0).all() and (result.angle[~f] == 180).all()
     assert result.params.scales == 3
     assert seen[-1] == 1.0 and all(b >= a for a, b in pairwise(seen))
+
+
+def _runs(points):
+    """The vote's three runs as detect() makes them, and the points it
+    leaves out: flat and no feature at k = 20."""
+    report = {}
+    runs = [_detect_at(points, Parameters(), None, None, None, False, 0.0, report=report)]
+    skip = report["flat"] & ~runs[0].is_feature
+    for k in (28, 40):
+        runs.append(_detect_at(points, Parameters(k=k), None, None, None, False, 0.0,
+                               line_budget=190, exact=report["exact"], skip=skip))
+    return runs, skip
 
 
 def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
@@ -91,10 +103,10 @@ def test_live_tuning_of_the_vote_moves_the_smallest_runs_sigma():
     points = shapes.jitter(points, 0.3, seed=3)
     result = detect(points, Parameters(scales=3), tuning=True)
     small = detect(points, tuning=True)
-    larger = [_detect_at(points, Parameters(k=k), None, None, None, False, 0.0, line_budget=190)
-              for k in (28, 40)]
-    split = larger[0].is_feature != larger[1].is_feature
-    agreed = larger[0].is_feature & larger[1].is_feature
+    runs, skip = _runs(points)
+    larger = runs[1:]
+    split = (larger[0].is_feature != larger[1].is_feature) & ~skip
+    agreed = larger[0].is_feature & larger[1].is_feature & ~skip
     t, ts = result.tuning, small.tuning
     assert np.array_equal(t.features(result.params.sigma), result.is_feature)
     moved = 0

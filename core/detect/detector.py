@@ -22,7 +22,7 @@ from ..threads import worker_count
 from . import kernels, scale_vote
 from .adaptive import LevelCache, refine
 from .analysis import KIND_CORNER, KIND_EDGE
-from .classify import classify_points
+from .classify import Classification, classify_points
 from .folds import SHEET_RANK, fold_points
 from .gap_fill import MIN_SUPPORT, fill_gaps, fills
 from .neighbourhoods import (
@@ -213,6 +213,30 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     return frame, neighbours, capped(floor), plain, projected > 0
 
 
+def _distinct_rows(mask: np.ndarray, copies: Optional[np.ndarray], n: int) -> np.ndarray:
+    """(n,) a per-input-point mask on the distinct points (distinct_points):
+    copies share their original's answer, so any of them gives it."""
+    if copies is None:
+        return mask
+    out = np.zeros(n, dtype=bool)
+    out[copies] = mask
+    return out
+
+
+def _as_flat_elsewhere(first, tested: np.ndarray, n: int):
+    """The first pass's Classification of the points ``tested``, widened to
+    all n points, the others flat and no feature."""
+    full = Classification(np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int8),
+                          np.full(n, 180.0, dtype=np.float32), np.ones(n, dtype=bool),
+                          None if first.deferred is None else np.zeros(n, dtype=bool))
+    full.is_feature[tested], full.kind[tested], full.angle[tested] = (first.is_feature,
+                                                                     first.kind, first.angle)
+    full.flat[tested] = first.flat
+    if first.deferred is not None:
+        full.deferred[tested] = first.deferred
+    return full
+
+
 def _typical_reach(frame: np.ndarray, rows: np.ndarray, sample: np.ndarray) -> float:
     """The median distance from the points ``sample`` to the last of their
     nearest ``rows`` (M, k): what sizes the cells of the kNN queries."""
@@ -271,26 +295,45 @@ def detect(points, params: Parameters = Parameters(),
                          f"{params.largest_k() + 1}")
     ks = params.scale_ks()
     budget = ks[0] * (ks[0] - 1) // 2
-    runs = []
-    for (lo, hi), k in zip(scale_vote.run_spans(len(ks)), ks, strict=True):
-        share = None if progress is None else (lambda f, lo=lo, hi=hi: progress(lo + (hi - lo) * f))
-        runs.append(_detect_at(given, replace(params, k=k, scales=1), share, cancel, workers,
-                               tuning and k == ks[0], t0,
-                               line_budget=None if k == ks[0] else budget))
-    feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs)
+    spans = scale_vote.run_spans(len(ks))
+
+    def share(i):
+        lo, hi = spans[i]
+        return None if progress is None else (lambda f: progress(lo + (hi - lo) * f))
+
+    first: dict = {}
+    runs = [_detect_at(given, replace(params, scales=1), share(0), cancel, workers, tuning, t0,
+                       report=first)]
+    # The cloud is exact or not whatever the k, and the smallest run's flat,
+    # unflagged points are left out of the vote: the larger runs need not
+    # test them (core/detect/scale_vote.py).
+    if not first:
+        # Too few distinct points for any k: no surface, no feature.
+        return _no_features(len(given), params, time.perf_counter() - t0)
+    skip = first["flat"] & ~runs[0].is_feature
+    for i, k in enumerate(ks[1:], start=1):
+        runs.append(_detect_at(given, replace(params, k=k, scales=1), share(i), cancel, workers,
+                               False, t0, line_budget=budget, exact=first["exact"], skip=skip))
+    feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs, skip)
     swept = runs[0].tuning
     if swept is not None:
-        swept = scale_vote.combined_tuning(swept, runs, feature, kind, angle)
+        swept = scale_vote.combined_tuning(swept, runs, feature, kind, angle, skip)
     return DetectionResult(is_feature=feature, kind=kind, angle=angle, k=k_used,
                            sigma=sigma_used, seconds=time.perf_counter() - t0, params=params,
                            tuning=swept)
 
 
 def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bool, t0: float,
-               line_budget: Optional[int] = None) -> DetectionResult:
+               line_budget: Optional[int] = None, exact: Optional[bool] = None,
+               skip: Optional[np.ndarray] = None,
+               report: Optional[dict] = None) -> DetectionResult:
     """:func:`detect` at the one neighbourhood size ``params.k`` (params
-    validated, scales 1 or a run of the vote); line_budget: the most lines
-    a test clusters (classify.clustered_lines), None for all."""
+    validated, scales 1 or a run of the vote). For the vote's runs:
+    line_budget, the most lines a test clusters (classify.clustered_lines),
+    None for all; exact, whether the cloud is exact, None to test it;
+    skip (N,) bool in input order, points the first pass takes as flat
+    without testing them (not with ``tuning``); report, a dict that gets the
+    run's "exact" and, in input order, its first pass's "flat" (N,)."""
     given = check_points(points)
     if len(given) < params.k + 1:
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
@@ -323,9 +366,10 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     sample = noise_sample(n)
     probe = neighbours_of(frame, sample, params.k, tree, workers=workers, cells=True,
                           tick=prog.tick)
-    exact = is_exact(frame, probe, params.k, params.min_triangle_sine,
-                     np.radians(EXACT_LINE_DEG), params.exact_line_share, tick=prog.tick,
-                     workers=workers, sample_rows=True)
+    if exact is None:
+        exact = is_exact(frame, probe, params.k, params.min_triangle_sine,
+                         np.radians(EXACT_LINE_DEG), params.exact_line_share, tick=prog.tick,
+                         workers=workers, sample_rows=True)
     first_nu = None if exact else _noise_at_k(frame, probe, sample, nominal, params, prog,
                                               workers)
     # On an exact cloud ties are everywhere, and the tree alone decides
@@ -380,9 +424,15 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
         c = flips.central
         first.is_feature[todo], first.kind[todo], first.angle[todo] = c.is_feature, c.kind, c.angle
     else:
-        first = classify_points(frame, neighbours, spacing, everyone, levels[0][0],
+        tested = everyone if skip is None else np.flatnonzero(~_distinct_rows(skip, copies, n))
+        first = classify_points(frame, neighbours, spacing, tested, levels[0][0],
                                 levels[0][1], params, prog, flatness=flatness, workers=workers,
                                 mean_flatness=mean_flatness, line_budget=line_budget)
+        if skip is not None:
+            first = _as_flat_elsewhere(first, tested, n)
+    if report is not None:
+        report["exact"] = exact
+        report["flat"] = first.flat if copies is None else first.flat[copies]
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)

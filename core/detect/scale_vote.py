@@ -44,9 +44,11 @@ def run_spans(count: int) -> list[tuple[float, float]]:
     return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
-def combine(runs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def combine(runs: list, left_out: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The vote of finished runs (core/detect/detector.DetectionResult each,
-    smallest k first, the same N points in the same order).
+    smallest k first, the same N points in the same order); left_out (N,)
+    bool: points that are no feature whatever the runs say.
 
     Returns (is_feature, kind, angle, k, sigma), (N,) each: features where
     more than half of the runs find the point; each one's kind, dihedral
@@ -55,6 +57,8 @@ def combine(runs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
     """
     found = np.stack([r.is_feature for r in runs])                   # (R, N)
     feature = found.sum(axis=0) >= majority(len(runs))
+    if left_out is not None:
+        feature &= ~left_out
     first = np.argmax(found, axis=0)                                  # first finder (0 if none)
     cols = np.arange(found.shape[1])
 
@@ -67,18 +71,22 @@ def combine(runs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
 
 
 def combined_tuning(tuning: Tuning, runs: list, feature: np.ndarray, kind: np.ndarray,
-                    angle: np.ndarray) -> Tuning:
+                    angle: np.ndarray, left_out: np.ndarray | None = None) -> Tuning:
     """The vote's answer over the σ range of the smallest run's ``tuning``
     (core/detect/tuning.py): the slider moves that run's σ only, the larger
     runs' answers stay as they are. So a point whose larger runs alone decide
     the vote keeps its answer, and one where the smallest run casts the
     deciding vote follows that run's flips. feature, kind, angle (N,): the
     vote's (:func:`combine`), whose kind and angle a point takes where it is
-    a feature of the vote; elsewhere the smallest run's tuning gives them."""
+    a feature of the vote; elsewhere the smallest run's tuning gives them.
+    left_out: as for :func:`combine`."""
     others = np.stack([r.is_feature for r in runs[1:]]).sum(axis=0)
     need = majority(len(runs))
     follows = others == need - 1
     base = np.where(follows, tuning.base, others >= need)
+    if left_out is not None:
+        follows &= ~left_out
+        base &= ~left_out
     count = np.diff(tuning.offsets).astype(np.int64)
     keep = follows[tuning.points]
     owner, flip = gather(tuning.offsets[:-1][keep], count[keep])
