@@ -72,6 +72,22 @@ def test_vertex_cloud_gets_group_and_attributes_with_kinds_and_angles(blank, cub
     assert summary["points"] == len(points) and summary["seconds"] > 0
 
 
+def test_the_vote_over_scales_gives_the_cores_flags_and_live_tuning(blank):
+    """Scales 3 (the Advanced sub-panel's vote over k, k·√2 and 2k) in
+    Blender, live tuning on: the flags, kinds and angles of core's detect."""
+    bpy = blank
+    points, _ = shapes.random_box(3000, seed=4)
+    points = shapes.jitter(points, 0.3, seed=4)
+    obj = cloud_object(bpy, "Box Cloud", points)
+    assert bpy.ops.object.detect_sharp_features(scales=3) == {"FINISHED"}
+    feature, kind, angle = _results(obj)
+    core = detect(points.astype(np.float32).astype(np.float64), Parameters(scales=3))
+    assert feature.sum() > 100
+    assert np.array_equal(feature, core.is_feature)
+    assert np.array_equal(kind, core.kind) and np.allclose(angle, core.angle)
+    assert obj.data["sharp_features_summary"]["features"] == core.is_feature.sum()
+
+
 def test_non_uniform_object_scale_is_honoured(blank):
     """The detector sees world positions: a cloud whose *world* shape is the
     grid cube, under a rotated, non-uniformly scaled object, gives exactly
@@ -311,6 +327,7 @@ def test_bad_parameters_are_refused(blank, cube_cloud):
     obj = cloud_object(bpy, "Cube Cloud", cube_cloud[0])
     before = snapshot(obj)
     _refused(bpy, "k_min", k=10, k_min=12)
+    _refused(bpy, "lower k to at most 32", k=40, scales=3)
     assert snapshot(obj) == before
 
 
