@@ -11,7 +11,7 @@ import pytest
 from core import Parameters, detect
 from core.detect.classify import clustered_lines
 from core.detect.detector import _detect_at
-from core.detect.scale_vote import majority, run_spans
+from core.detect.scale_vote import majority, run_parameters, run_spans
 from core.evaluation import shapes
 from core.evaluation.metrics import precision_recall_mcc
 from testdata import REPO
@@ -42,6 +42,12 @@ def test_the_sizes_grow_by_root_two_and_most_runs_decide():
     assert Parameters(scales=3).scale_ks() == [20, 28, 40]
     assert Parameters(k=16, scales=2).scale_ks() == [16, 23]
     assert Parameters().scale_ks() == [20]
+    # Each run is the detector on neighbourhoods f times as large: its
+    # smallest k and k step scale too, σ's schedule stays.
+    runs = run_parameters(Parameters(scales=3))
+    assert [(p.k, p.k_min, p.k_step, p.sigma, p.scales) for p in runs] == [
+        (20, 8, 1, 0.1, 1), (28, 11, 1, 0.1, 1), (40, 16, 2, 0.1, 1)]
+    assert [len(p.levels()) for p in runs] == [13, 18, 13]
     assert [majority(n) for n in (1, 2, 3)] == [1, 2, 2]
     spans = run_spans(3)
     assert spans[0][0] == 0.0 and spans[-1][1] == 1.0
@@ -77,18 +83,19 @@ def _runs(points):
     """The vote's three runs as detect() makes them, and the points it
     leaves out: flat and no feature at k = 20."""
     report = {}
-    runs = [_detect_at(points, Parameters(), None, None, None, False, 0.0, report=report)]
+    first, *larger = run_parameters(Parameters(scales=3))
+    runs = [_detect_at(points, first, None, None, None, False, 0.0, report=report)]
     skip = report["flat"] & ~runs[0].is_feature
-    for k in (28, 40):
-        runs.append(_detect_at(points, Parameters(k=k), None, None, None, False, 0.0,
-                               line_budget=190, exact=report["exact"], skip=skip))
+    for p in larger:
+        runs.append(_detect_at(points, p, None, None, None, False, 0.0, line_budget=190,
+                               exact=report["exact"], skip=skip))
     return runs, skip
 
 
 def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
     """At 0.8 % noise the vote's MCC is above the single run's (0.591 and
-    0.643 when this was written; at 0.4 % the two are within 0.03: 0.850
-    and 0.824)."""
+    0.643 when this was written; seed 2: 0.566 and 0.620). At 0.4 % it is
+    below (0.850 and 0.802): the vote is for heavy noise."""
     points, truth = noisy_hole
     single = precision_recall_mcc(detect(points).is_feature, truth)[2]
     vote = precision_recall_mcc(voted[0].is_feature, truth)[2]

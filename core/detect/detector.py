@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
@@ -293,27 +293,28 @@ def detect(points, params: Parameters = Parameters(),
         raise ValueError(f"the cloud has {len(given)} point(s); scales = {params.scales} runs "
                          f"k = {params.largest_k()}, which needs at least "
                          f"{params.largest_k() + 1}")
-    ks = params.scale_ks()
-    budget = ks[0] * (ks[0] - 1) // 2
-    spans = scale_vote.run_spans(len(ks))
+    # Refused before the first run, not after it: the largest run needs the most.
+    check_fits(len(given), params.largest_k())
+    settings = scale_vote.run_parameters(params)
+    spans = scale_vote.run_spans(len(settings))
 
     def share(i):
         lo, hi = spans[i]
         return None if progress is None else (lambda f: progress(lo + (hi - lo) * f))
 
     first: dict = {}
-    runs = [_detect_at(given, replace(params, scales=1), share(0), cancel, workers, tuning, t0,
-                       report=first)]
-    # The cloud is exact or not whatever the k, and the smallest run's flat,
-    # unflagged points are left out of the vote: the larger runs need not
-    # test them (core/detect/scale_vote.py).
+    runs = [_detect_at(given, settings[0], share(0), cancel, workers, tuning, t0, report=first)]
     if not first:
         # Too few distinct points for any k: no surface, no feature.
         return _no_features(len(given), params, time.perf_counter() - t0)
+    # The cloud is exact or not whatever the k, and the smallest run's flat,
+    # unflagged points are left out of the vote: the larger runs need not
+    # test them (core/detect/scale_vote.py).
     skip = first["flat"] & ~runs[0].is_feature
-    for i, k in enumerate(ks[1:], start=1):
-        runs.append(_detect_at(given, replace(params, k=k, scales=1), share(i), cancel, workers,
-                               False, t0, line_budget=budget, exact=first["exact"], skip=skip))
+    for i, larger in enumerate(settings[1:], start=1):
+        runs.append(_detect_at(given, larger, share(i), cancel, workers, False, t0,
+                               line_budget=scale_vote.line_budget(params),
+                               exact=first["exact"], skip=skip))
     feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs, skip)
     swept = runs[0].tuning
     if swept is not None:

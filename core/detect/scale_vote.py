@@ -10,18 +10,25 @@ different points, so the points most sizes agree on are the better answer
 corpus fold A 0.480 → 0.515 and fold B 0.466 → 0.480, each held out).
 
 Each run is the whole detector at its k (``Parameters.scale_ks``), its noise
-floor, projection and refinement included. The larger runs cluster only as
+floor, projection and refinement included, its smallest k and k step
+scaled with it (:func:`run_parameters`). The larger runs cluster only as
 many lines as the smallest k has (classify.clustered_lines): the distance
 matrices of the clustering grow with the square of the lines, and the vote
-scores the same with the smaller sets.
+scores the same with the smaller sets. They take the first run's answer to
+whether the cloud is exact (a property of the samples, not of k), and they
+do not test the points that the first run finds flat and no feature, which
+the vote leaves out.
 
 Arrays in, arrays out: the functions below combine finished runs.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from .parameters import Parameters
 from .tuning import Tuning, gather
 
 #: Each run's share of the progress bar, smallest k first: their measured
@@ -29,6 +36,26 @@ from .tuning import Tuning, gather
 #: larger runs on 190 lines; light and scanner noise alike within a few
 #: points). Fewer scales take the first shares, rescaled.
 RUN_SHARES = (0.17, 0.3, 0.53)
+
+
+def run_parameters(params: Parameters) -> list[Parameters]:
+    """The parameters of each run, smallest k first: the detector at
+    ``params.scale_ks()``, each run's neighbourhoods f = k_i / k times the
+    first's, and so its smallest k and its k step too (rounded; σ's
+    schedule stays the paper's), so that a larger run refines over as many
+    levels as the first does (docs/results.md, Agreement over
+    neighbourhood sizes in the code)."""
+    runs = []
+    for k in params.scale_ks():
+        f = k / params.k
+        runs.append(replace(params, k=k, scales=1, k_min=int(round(params.k_min * f)),
+                            k_step=int(round(params.k_step * f))))
+    return runs
+
+
+def line_budget(params: Parameters) -> int:
+    """The most lines a larger run's test clusters: as many as k has."""
+    return params.k * (params.k - 1) // 2
 
 
 def majority(count: int) -> int:
