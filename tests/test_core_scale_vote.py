@@ -95,7 +95,8 @@ def _runs(points):
 def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
     """At 0.8 % noise the vote's MCC is above the single run's (0.591 and
     0.643 when this was written; seed 2: 0.566 and 0.620). At 0.4 % it is
-    below (0.850 and 0.802): the vote is for heavy noise."""
+    below on this shape (0.850 and 0.802), though the development corpus's
+    shapes gain there on average (0.517 → 0.540)."""
     points, truth = noisy_hole
     single = precision_recall_mcc(detect(points).is_feature, truth)[2]
     vote = precision_recall_mcc(voted[0].is_feature, truth)[2]
