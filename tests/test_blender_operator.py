@@ -72,7 +72,7 @@ def test_vertex_cloud_gets_group_and_attributes_with_kinds_and_angles(blank, cub
     assert summary["points"] == len(points) and summary["seconds"] > 0
 
 
-def test_the_vote_over_scales_gives_the_cores_flags_and_live_tuning(blank):
+def test_the_vote_over_scales_gives_the_cores_flags_kinds_and_angles(blank):
     """Scales 3 (the Advanced sub-panel's vote over k, k·√2 and 2k) in
     Blender, live tuning on: the flags, kinds and angles of core's detect."""
     bpy = blank

@@ -314,7 +314,7 @@ def detect(points, params: Parameters = Parameters(),
     for i, larger in enumerate(settings[1:], start=1):
         runs.append(_detect_at(given, larger, share(i), cancel, workers, False, t0,
                                line_budget=scale_vote.line_budget(params),
-                               exact=first["exact"], skip=skip))
+                               exact=first["exact"], skip=skip, known_folds=first["folds"]))
     feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs, skip)
     swept = runs[0].tuning
     if swept is not None:
@@ -326,15 +326,18 @@ def detect(points, params: Parameters = Parameters(),
 
 def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bool, t0: float,
                line_budget: Optional[int] = None, exact: Optional[bool] = None,
-               skip: Optional[np.ndarray] = None,
+               skip: Optional[np.ndarray] = None, known_folds: Optional[np.ndarray] = None,
                report: Optional[dict] = None) -> DetectionResult:
     """:func:`detect` at the one neighbourhood size ``params.k`` (params
     validated, scales 1 or a run of the vote). For the vote's runs:
     line_budget, the most lines a test clusters (classify.clustered_lines),
     None for all; exact, whether the cloud is exact, None to test it;
     skip (N,) bool in input order, points the first pass takes as flat
-    without testing them (not with ``tuning``); report, a dict that gets the
-    run's "exact" and, in input order, its first pass's "flat" (N,)."""
+    without testing them (not with ``tuning``); known_folds (N,) bool in
+    input order, another run's fold test on these points (it depends on
+    neither k nor σ), taken where this run would test too; report, a dict
+    that gets the run's "exact" and, in input order, its first pass's
+    "flat" (N,) and its fold test's "folds" (N,) (None where it ran none)."""
     given = check_points(points)
     if len(given) < params.k + 1:
         raise ValueError(f"the cloud has {len(given)} point(s); k = {params.k} needs at least "
@@ -378,7 +381,8 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     reach = None if exact else (params.k, _typical_reach(frame, probe, sample))
     fold_rows = None
     if (first_nu is not None and first_nu > np.radians(params.noise_target_deg)
-            and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k):
+            and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k
+            and known_folds is None):
         neighbours, fold_rows = nearest_with_wide(frame, params.k, fold_k, tree, tick=prog.tick,
                                                   workers=workers, reach=reach)
     else:
@@ -434,6 +438,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     if report is not None:
         report["exact"] = exact
         report["flat"] = first.flat if copies is None else first.flat[copies]
+        report["folds"] = None
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
     accepted = np.zeros(n, dtype=np.int64)
@@ -461,12 +466,17 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     prog.tick()
     features, source = _with_gaps(frame, detected, plain, spacing, params, fill)
     fold_set = None
-    if projected and params.fold_k > 0:
+    if projected and params.fold_k > 0 and known_folds is not None:
+        # The test reads neither k nor σ: another run's answer on the same points.
+        fold_set = _distinct_rows(known_folds, copies, n)
+    elif projected and params.fold_k > 0:
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
         fold_set = fold_points(raw, tree, fold_k, tick=prog.tick, workers=workers,
                                rows=fold_rows)
     del fold_rows
+    if report is not None and fold_set is not None:
+        report["folds"] = fold_set if copies is None else fold_set[copies]
     folds = None if fold_set is None else fold_set & ~features
     if folds is not None:
         features = features | folds

@@ -177,10 +177,10 @@ class Parameters:
     #: The detector runs at this many neighbourhood sizes, k, k·√2 and 2k, and a
     #: point is a feature where more than half of them find it (1: the paper's
     #: single k). At 3 both folds of the development corpus gain held out
-    #: (fold A 0.480 → 0.515, B 0.466 → 0.480), most at 0.4 % and 0.8 %
-    #: noise, for several times the time; clean ABC loses (0.873 → 0.854).
-    #: The larger sizes cluster as many lines as k does (docs/results.md,
-    #: Agreement over neighbourhood sizes).
+    #: (quick corpus fold A 0.480 → 0.515, B 0.466 → 0.484), at every noise
+    #: level, but clean ABC loses (0.873 → 0.863), and a whole process takes
+    #: 2.2 to 3.6 times as long (docs/results.md, Agreement over
+    #: neighbourhood sizes in the code). So it is off by default.
     scales: int = 1
 
     def validated(self) -> "Parameters":

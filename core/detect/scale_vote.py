@@ -6,8 +6,9 @@ values") and the refinement only shrinks it (§4.3). Under noise a single
 neighbourhood size errs both ways: a small one sees the noise's tilt in
 its triangles, a large one spans two nearby features. Their errors fall on
 different points, so the points most sizes agree on are the better answer
-(docs/results.md, Agreement over neighbourhood sizes: on the development
-corpus fold A 0.480 → 0.515 and fold B 0.466 → 0.480, each held out).
+(docs/results.md, Agreement over neighbourhood sizes in the code: on the
+development corpus fold A 0.480 → 0.515 and fold B 0.466 → 0.484, each
+held out).
 
 Each run is the whole detector at its k (``Parameters.scale_ks``), its noise
 floor, projection and refinement included, its smallest k and k step
@@ -32,10 +33,10 @@ from .parameters import Parameters
 from .tuning import Tuning, gather
 
 #: Each run's share of the progress bar, smallest k first: their measured
-#: shares of the vote's time at k = 20 on bench/speed.py's 100k clouds (the
-#: larger runs on 190 lines; light and scanner noise alike within a few
-#: points). Fewer scales take the first shares, rescaled.
-RUN_SHARES = (0.17, 0.3, 0.53)
+#: shares of the vote's time on bench/speed.py's 100k scanner cloud (1.97,
+#: 2.95 and 3.67 s on one thread). Fewer scales take the first shares,
+#: rescaled.
+RUN_SHARES = (0.23, 0.34, 0.43)
 
 
 def run_parameters(params: Parameters) -> list[Parameters]:
