@@ -141,12 +141,12 @@ def classify_points(points: np.ndarray, neighbours: np.ndarray, spacing: np.ndar
     step = block_size(k, m, workers)
     blocks = [(start, min(start + step, m)) for start in range(0, m, step)]
 
+    keep = clustered_lines(k, line_budget)
+
     def run(block):
         progress.tick(block[0] / max(m, 1))
         _classify_block(points, neighbours, spacing, which, block, k, sigma, params, progress,
                         flatness, out, flat_only, mean_flatness, keep)
-
-    keep = clustered_lines(k, line_budget)
 
     for_each_block(run, blocks, workers)
     kind[~feat] = KIND_NONE

@@ -223,6 +223,12 @@ def _distinct_rows(mask: np.ndarray, copies: Optional[np.ndarray], n: int) -> np
     return out
 
 
+def _input_rows(values: np.ndarray, copies: Optional[np.ndarray]) -> np.ndarray:
+    """(N,) per-distinct-point values in input order, every copy its original's:
+    the inverse of :func:`_distinct_rows`."""
+    return values if copies is None else values[copies]
+
+
 def _as_flat_elsewhere(first, tested: np.ndarray, n: int):
     """The first pass's Classification of the points ``tested``, widened to
     all n points, the others flat and no feature."""
@@ -437,7 +443,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
             first = _as_flat_elsewhere(first, tested, n)
     if report is not None:
         report["exact"] = exact
-        report["flat"] = first.flat if copies is None else first.flat[copies]
+        report["flat"] = _input_rows(first.flat, copies)
         report["folds"] = None
     cache.store(0, everyone, first)
     features = first.is_feature.copy()
@@ -476,7 +482,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
                                rows=fold_rows)
     del fold_rows
     if report is not None and fold_set is not None:
-        report["folds"] = fold_set if copies is None else fold_set[copies]
+        report["folds"] = _input_rows(fold_set, copies)
     folds = None if fold_set is None else fold_set & ~features
     if folds is not None:
         features = features | folds
