@@ -3,6 +3,7 @@ drive the modal runs with plain event objects. bench/blender_ticks.py and
 tools/matrix_check.py use them too, so they need only numpy and core's
 scipy-free modules besides the bpy passed in."""
 
+import threading
 import time
 from contextlib import contextmanager
 from types import SimpleNamespace
@@ -192,14 +193,47 @@ class Reports:
         return " | ".join(t for _, t in self.items)
 
 
-def drive(bpy, run, timeout=120.0):
+def hold_at_first_step(addon, monkeypatch) -> threading.Event:
+    """Make every worker wait at its first progress value strictly between 0
+    and 1 until the returned event is set (``drive(..., seen=)`` sets it once
+    a timer poll has read such a value). A small cloud can finish between two
+    timer polls; with this, a test that progress moves does not depend on the
+    machine's speed."""
+    seen = threading.Event()
+    report = addon.operators.job.DetectionJob._progress
+
+    def held(job, fraction):
+        report(job, fraction)
+        if 0.0 < fraction < 1.0 and not seen.is_set():
+            seen.wait(60.0)
+
+    monkeypatch.setattr(addon.operators.job.DetectionJob, "_progress", held)
+    return seen
+
+
+def wait_for_progress(job, at: float = 0.2, timeout: float = 30.0) -> None:
+    """Wait until a started job has reported ``at`` of its progress (by
+    then it is into the neighbourhood stages), whatever the machine's speed;
+    a test that stops a run mid-way waits for this, not for a fixed time."""
+    deadline = time.monotonic() + timeout
+    while job.fraction < at and not job.done and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not job.done, "the run ended before it could be stopped"
+
+
+def drive(bpy, run, timeout=120.0, seen: threading.Event = None):
     """Feed timer events to a ModalRun as Blender would, until it ends:
-    (final status, the job's fraction after each timer event)."""
+    (final status, the job's fraction after each timer event). With ``seen``
+    (from :func:`hold_at_first_step`), set it once a poll has read a fraction
+    between 0 and 1."""
     fractions = []
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         status = run.handle(bpy.context, event("TIMER"))
-        fractions.append(run.job.fraction)
+        fraction = run.job.fraction
+        fractions.append(fraction)
+        if seen is not None and 0.0 < fraction < 1.0:
+            seen.set()
         if status != {"PASS_THROUGH"}:
             return status, fractions
         assert run.handle(bpy.context, event("MOUSEMOVE")) == {"PASS_THROUGH"}

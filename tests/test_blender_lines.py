@@ -15,9 +15,11 @@ from blender_scenes import (
     cloud_object,
     drive,
     event,
+    hold_at_first_step,
     line_props,
     run_in_progress,
     snapshot,
+    wait_for_progress,
 )
 from core.evaluation import shapes
 
@@ -168,8 +170,9 @@ def test_line_parameter_names_have_one_source(blank, addon):
     assert settings.line_parameters_from(line_props(**changed)) == params
 
 
-def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
+def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon, monkeypatch):
     bpy = blank
+    seen = hold_at_first_step(addon, monkeypatch)
     cloud_object(bpy, "Cube", shapes.cube(40)[0])
     lines = addon.operators.lines
     ready, reason = lines.prepare_lines(bpy.context, line_props())
@@ -179,9 +182,10 @@ def test_modal_run_shows_progress_and_writes_at_the_end(blank, addon):
     run.start(bpy.context)
     assert "Feature lines" in run.job.status_text() and "Esc to cancel" in run.job.status_text()
     assert "Cube_feature_lines" not in bpy.data.objects
-    status, fractions = drive(bpy, run)
+    status, fractions = drive(bpy, run, seen=seen)
     assert status == {"FINISHED"}, reports.text()
-    assert fractions == sorted(fractions) and fractions[-1] == 1.0 and len(set(fractions)) > 2
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert any(0.0 < f < 1.0 for f in fractions), "progress moves during the run"
     assert len(bpy.data.objects["Cube_feature_lines"].data.splines) == 12
     assert "Feature lines of 'Cube': 12 lines" in reports.text()
     assert addon.operators.modal.jobs().running() is None
@@ -195,7 +199,7 @@ def test_escape_cancels_the_lines_run_and_writes_nothing(blank, addon):
     ready, _ = lines.prepare_lines(bpy.context, line_props())
     run = lines.modal_run(*ready, Reports())
     run.start(bpy.context)
-    time.sleep(0.5)
+    wait_for_progress(run.job)
     t0 = time.monotonic()
     assert run.handle(bpy.context, event("ESC", "PRESS")) == {"CANCELLED"}
     assert time.monotonic() - t0 < 0.5 and run.job.cancelled

@@ -16,9 +16,11 @@ from blender_scenes import (
     busy_points,
     cloud_object,
     detector_props,
+    hold_at_first_step,
     link_object,
     snapshot,
     subdivided_cube,
+    wait_for_progress,
 )
 from blender_scenes import drive as _drive
 from blender_scenes import event as _event
@@ -37,18 +39,19 @@ def _start(addon, bpy, **overrides):
     return run, reports
 
 
-def test_modal_run_polls_progress_and_writes_on_finish(blank, addon):
+def test_modal_run_polls_progress_and_writes_on_finish(blank, addon, monkeypatch):
     bpy = blank
     points, truth = shapes.cube(30)
     obj = cloud_object(bpy, "Cube Cloud", points)
+    seen = hold_at_first_step(addon, monkeypatch)
     run, reports = _start(addon, bpy)
     assert addon.operators.modal.jobs().running()[0] == "Cube Cloud"
     assert "sharp_feature" not in obj.data.attributes  # nothing before the end
     assert "Esc to cancel" in run.job.status_text() and "%" in run.job.status_text()
-    status, fractions = _drive(bpy, run)
+    status, fractions = _drive(bpy, run, seen=seen)
     assert status == {"FINISHED"}, reports.text()
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
-    assert len(set(fractions)) > 2, "progress moves during the run"
+    assert any(0.0 < f < 1.0 for f in fractions), "progress moves during the run"
     assert (attribute(obj.data, "sharp_feature", bool) == truth).all()
     assert addon.operators.modal.jobs().running() is None
     assert run.timer is None
@@ -61,7 +64,7 @@ def test_escape_stops_the_worker_fast_and_leaves_the_object_unchanged(blank, add
     obj = cloud_object(bpy, "Big Cube", points)
     before = snapshot(obj)
     run, reports = _start(addon, bpy)
-    time.sleep(0.6)
+    wait_for_progress(run.job)
     assert run.handle(bpy.context, _event("TIMER")) == {"PASS_THROUGH"}
     t0 = time.monotonic()
     assert run.handle(bpy.context, _event("ESC", "PRESS")) == {"CANCELLED"}
