@@ -291,6 +291,12 @@ def test_the_projection_and_the_fold_measures_are_the_same_on_either_path(monkey
     monkeypatch.delenv(kernels.ENV)
     assert np.abs(slow - points).max() > 1e-3                 # they moved
     np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-13)
+    fast = project_to_local_planes(points, tree, 16, neighbours=nbr, keep_creases=True)
+    _numpy(monkeypatch)
+    slow = project_to_local_planes(points, tree, 16, neighbours=nbr, keep_creases=True)
+    monkeypatch.delenv(kernels.ENV)
+    assert np.abs(slow - points).max() > 1e-3
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-12)
 
     d = Parameters()
     plate = noisy_sheets(0.9)[0][0]

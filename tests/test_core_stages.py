@@ -364,6 +364,50 @@ def test_the_exactness_decision_from_half_the_sample_is_the_medians(monkeypatch)
     assert read == [everyone // 2 + 1]
 
 
+def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
+    """The plain projection cuts a noisy box's edges to chamfers; keeping
+    creases (the detector's first projection at moderate noise) leaves the
+    edge samples nearer the true surface than the noise had, and still takes
+    most of the noise off the faces."""
+    from scipy.spatial import cKDTree
+
+    from core.detect.noise import project_to_local_planes
+    size = np.array([4.0, 3.0, 1.2])
+    box, _ = shapes.random_box(20000, seed=3)
+    noisy = box + np.random.default_rng(1).normal(scale=0.01, size=box.shape)  # 0.3 spacings
+
+    def off_surface(p):
+        inside = np.all((p >= 0) & (p <= size), axis=1)
+        outside = np.linalg.norm(np.maximum(0.0, np.maximum(-p, p - size)), axis=1)
+        return np.where(inside, np.minimum(p, size - p).min(axis=1), outside)
+
+    tree = cKDTree(noisy)
+    plain = project_to_local_planes(noisy, tree, 16)
+    kept = project_to_local_planes(noisy, tree, 16, keep_creases=True)
+    edge = shapes.distance_to_box_edges(box)
+    h = np.median(tree.query(box, k=2)[0][:, 1])
+    for where, near in (("edges", edge < h), ("faces", edge > 3 * h)):
+        before, cut, keep = (np.median(off_surface(p)[near]) for p in (noisy, plain, kept))
+        if where == "edges":
+            assert keep < 0.5 * cut and keep < before, (before, cut, keep)  # measured 0.28, 0.64, 0.22 h
+        else:
+            assert keep < 0.5 * before and keep < 1.5 * cut, (before, cut, keep)  # 0.31, 0.09, 0.11 h
+
+
+def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch):
+    """The paper's two sheets, their edge at 120° to 140°, with noise of a
+    fifth of a spacing: the projection's chamfer would read the crease
+    flatter than the 150° bound (a twelfth of the edge found); keeping
+    creases at the first projection finds most of it."""
+    from core.detect import detector
+    points, truth, _ = shapes.planes(spacing=0.02, angle_start=120.0, angle_end=140.0)
+    noisy = points + np.random.default_rng(0).normal(scale=0.004, size=points.shape)
+    found = detect(noisy, Parameters()).is_feature
+    assert found[truth].mean() >= 0.8 and found[~truth].mean() < 0.01  # measured 0.871, 20 points
+    monkeypatch.setattr(detector, "CREASE_KEEPING_NOISE", 0.0)
+    assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.079
+
+
 def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():
     """The detector hands its kNN to the projection instead of a second
     kd-tree query (issue 18): the moved points must be the same to the bit,

@@ -36,6 +36,7 @@ from .neighbourhoods import (
     strided_neighbours,
 )
 from .noise import (
+    CREASE_KEEPING_NOISE,
     DENOISE_ROUNDS,
     EXACT_LINE_DEG,
     choose_stride,
@@ -193,8 +194,10 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     while nu > target and projected < DENOISE_ROUNDS:
         # Noise above the target hides the faces from the triangles' normals:
         # projecting onto the local planes removes it across the surface.
+        keep = projected == 0 and nu <= CREASE_KEEPING_NOISE * target
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=neighbours)
+                                        workers=workers, neighbours=neighbours,
+                                        keep_creases=keep)
         tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)

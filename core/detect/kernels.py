@@ -277,6 +277,8 @@ def _try_each(k) -> None:
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))
     k.project_to_planes(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)))
+    k.plane_fits(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)),
+                 np.empty((1, 3)), np.empty(1))
     k.plane_moments(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, np.empty(1), np.empty(1))
     lines = np.zeros((1, 3, 3))
     lines[0, :, 2] = 1.0

@@ -52,6 +52,19 @@ if TYPE_CHECKING:
 #: tell from noise, so the rounds are bounded (docs/results.md, Generalization).
 DENOISE_ROUNDS = 3
 
+#: The first projection keeps creases (project_to_local_planes'
+#: ``keep_creases``) where ν(k) of the points as given is at most this many
+#: times ``noise_target_deg``. There one projection brings the noise under
+#: the target, and it is the projection's chamfer that hides a shallow
+#: crease: ABC 7022's 134° crease measures 153° at 0.2 % noise and the 150°
+#: crease bound drops it. Heavier noise needs more rounds, and there the
+#: planes' roughness says more of the noise than of the creases (at 0.4 %
+#: and 0.8 % keeping creases loses). The noisy ABC clouds measure about 14°
+#: at 0.2 %, 25° at 0.4 % and 31° at 0.8 %; the fold scores are the same
+#: for 1.5, 2 and 2.5 times the target (docs/results.md, A crease-keeping
+#: projection).
+CREASE_KEEPING_NOISE = 2.0
+
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
 SAMPLE_POINTS = 4000
 #: Sample points per call of the compiled noise measure, between two ticks.
@@ -255,7 +268,8 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
 
 def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                             tick=None, workers: int | None = None,
-                            neighbours: np.ndarray | None = None) -> np.ndarray:
+                            neighbours: np.ndarray | None = None,
+                            keep_creases: bool = False) -> np.ndarray:
     """(N, 3) each point moved onto the least-squares plane of its k nearest
     neighbours (itself included): one step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
@@ -267,6 +281,19 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     nearest other points (N, >= k - 1), nearest first, when already known
     (the detector's kNN of the same points): their first k - 1 and the point
     itself are the k nearest, which the tree is then not asked again for.
+
+    keep_creases: a point's own plane cuts a crease to a chamfer about a
+    neighbourhood wide (the feature points of ABC 0133 at 0.2 % noise end
+    0.64 spacings off the true surface, against the noise's 0.19). Instead,
+    each point moves by the weighted mean of its heights over the planes of
+    its k nearest points (its own among them): a plane weighs
+    exp(-ρ² / 2s² - d² / 2(2s)²), where ρ² is the plane's own mean squared
+    residual, d the point's height over it and s² the cloud's median ρ².
+    On a face every plane is about as flat and the mean is an average of
+    them; beside a crease the planes that span it are rough and those of the
+    other face lie far from the point, so it stays on its own face
+    (0133: 0.25 spacings off; the faces keep today's 0.07). See
+    :data:`CREASE_KEEPING_NOISE` for where the detector uses it.
     """
     out = np.empty_like(points)
     n = len(points)
@@ -275,6 +302,36 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
     compiled = kernels.load(tick)
     points = np.ascontiguousarray(points, dtype=np.float64)
+    asked = {}  # the rows the tree gave, for the second pass of keep_creases
+
+    def rows(start, stop):
+        if known:
+            return np.concatenate([np.arange(start, stop)[:, None], neighbours[start:stop, :k - 1]],
+                                  axis=1)
+        if start not in asked:
+            _, idx = tree.query(points[start:stop], k=k, workers=1)
+            asked[start] = idx.reshape(stop - start, k)
+        return asked[start]
+
+    if keep_creases:
+        centre, normal, residual = local_planes(points, rows, n, step, compiled, tick, workers)
+        scale = max(float(np.median(residual)), np.finfo(float).tiny)
+
+        def project(start):
+            if tick is not None:
+                tick()
+            stop = min(start + step, n)
+            idx = rows(start, stop)
+            height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx],
+                               normal[idx])
+            log_w = -(residual[idx] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
+            w = np.exp(log_w - log_w.max(axis=1, keepdims=True))
+            w /= w.sum(axis=1, keepdims=True)
+            out[start:stop] = points[start:stop] - np.einsum("bj,bj,bjd->bd", w, height,
+                                                             normal[idx])
+
+        for_each_block(project, range(0, n, step), workers)
+        return out
 
     def project(start):
         # A block a thread, its query on one core: the fit's numpy passes
@@ -282,12 +339,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         if tick is not None:
             tick()
         stop = min(start + step, n)
-        if known:
-            idx = np.concatenate([np.arange(start, stop)[:, None], neighbours[start:stop, :k - 1]],
-                                 axis=1)
-        else:
-            _, idx = tree.query(points[start:stop], k=k, workers=1)
-            idx = idx.reshape(stop - start, k)
+        idx = rows(start, stop)
         if compiled is not None:
             compiled.project_to_planes(points, np.ascontiguousarray(idx, dtype=np.int64),
                                        out[start:stop])
@@ -302,3 +354,32 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
 
     for_each_block(project, range(0, n, step), workers)
     return out
+
+
+def local_planes(points: np.ndarray, rows, n: int, step: int, compiled, tick=None,
+                 workers: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares plane of each point's neighbourhood, rows(start,
+    stop) (b, k) giving the points of those of points start to stop:
+    centroids (N, 3), unit normals (N, 3), either sign, and the mean squared
+    height of the neighbourhood above its plane (N,), in the points' units
+    squared. In blocks of ``step``, on up to ``workers`` threads."""
+    centre, normal, residual = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+
+    def fit(start):
+        if tick is not None:
+            tick()
+        stop = min(start + step, n)
+        idx = rows(start, stop)
+        if compiled is not None:
+            compiled.plane_fits(points, np.ascontiguousarray(idx, dtype=np.int64),
+                                centre[start:stop], normal[start:stop], residual[start:stop])
+            return
+        nb = points[idx]
+        c = nb.mean(axis=1)
+        d = nb - c[:, None, :]
+        values, vec = np.linalg.eigh(np.einsum("bki,bkj->bij", d, d) / idx.shape[1])
+        centre[start:stop], normal[start:stop] = c, vec[:, :, 0]
+        residual[start:stop] = np.maximum(values[:, 0], 0.0)
+
+    for_each_block(fit, range(0, n, step), workers)
+    return centre, normal, residual

@@ -718,6 +718,30 @@ def project_to_planes(points, neighbourhoods, out):
 
 
 @njit
+def plane_fits(points, neighbourhoods, centre, normal, residual):
+    """For each row b of ``neighbourhoods``, the least-squares plane of the
+    points it indexes (noise.local_planes, whose numpy path it replaces;
+    the normal from Jacobi rotations, so the same within rounding): its
+    centroid centre[b], unit normal normal[b] (either sign), and the mean
+    squared height of the points above it, residual[b]."""
+    m = neighbourhoods.shape[1]
+    scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
+    for b in range(neighbourhoods.shape[0]):
+        cx, cy, cz = _centred_scatter(points, neighbourhoods[b], 1.0, scatter)
+        symmetric_eigen(scatter, vectors)
+        low = smallest(scatter)
+        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        total = 0.0
+        for j in range(m):
+            q = neighbourhoods[b, j]
+            h = (points[q, 0] - cx) * nx + (points[q, 1] - cy) * ny + (points[q, 2] - cz) * nz
+            total += h * h
+        centre[b, 0], centre[b, 1], centre[b, 2] = cx, cy, cz
+        normal[b, 0], normal[b, 1], normal[b, 2] = nx, ny, nz
+        residual[b] = total / m
+
+
+@njit
 def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
     """folds._plane_moments, whose numpy path it replaces (the plane from
     Jacobi rotations, so the same within rounding): for each row b of
