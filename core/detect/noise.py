@@ -28,7 +28,9 @@ Two further steps act only where ν(k) is above ``noise_target_deg``. Every
 point is projected onto the least-squares plane of its nearest neighbours
 (:func:`project_to_local_planes`), which removes most of the noise across
 the surface before the Gauss map is built, again while ν stays above the
-target, at most ``DENOISE_ROUNDS`` times. Where ν is still above it, the k
+target, at most ``DENOISE_ROUNDS`` times; the first time, where the noise is
+moderate (:data:`CREASE_KEEPING_NOISE`), in a way that keeps creases rather
+than cutting them to chamfers. Where ν is still above it, the k
 neighbours are spread over a wider disc (:func:`choose_stride`).
 """
 
@@ -60,9 +62,9 @@ DENOISE_ROUNDS = 3
 #: crease bound drops it. Heavier noise needs more rounds, and there the
 #: planes' roughness says more of the noise than of the creases (at 0.4 %
 #: and 0.8 % keeping creases loses). The noisy ABC clouds measure about 14°
-#: at 0.2 %, 25° at 0.4 % and 31° at 0.8 %; the fold scores are the same
-#: for 1.5, 2 and 2.5 times the target (docs/results.md, A crease-keeping
-#: projection).
+#: at 0.2 %, 25° at 0.4 % and 31° at 0.8 %; at 1.5, 2 and 2.5 times the
+#: target the fold scores are within 0.002 (docs/results.md, A
+#: crease-keeping first projection).
 CREASE_KEEPING_NOISE = 2.0
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
@@ -292,7 +294,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     On a face every plane is about as flat and the mean is an average of
     them; beside a crease the planes that span it are rough and those of the
     other face lie far from the point, so it stays on its own face
-    (0133: 0.25 spacings off; the faces keep today's 0.07). See
+    (0133: 0.26 spacings off; the faces stay at 0.07). See
     :data:`CREASE_KEEPING_NOISE` for where the detector uses it.
     """
     out = np.empty_like(points)
