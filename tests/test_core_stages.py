@@ -392,6 +392,12 @@ def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
             assert keep < 0.5 * cut and keep < before, (before, cut, keep)  # measured 0.28, 0.64, 0.22 h
         else:
             assert keep < 0.5 * before and keep < 1.5 * cut, (before, cut, keep)  # 0.31, 0.09, 0.11 h
+    # Most of a cloud exact (its median residual is rounding, 5e-32) and the rest noisy:
+    # every point still moves to a finite place.
+    mixed = box.copy()
+    mixed[:1000] = noisy[:1000]
+    moved = project_to_local_planes(mixed, cKDTree(mixed), 16, keep_creases=True)
+    assert np.isfinite(moved).all() and np.abs(moved[1000:] - box[1000:]).max() < 0.05
 
 
 def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch):

@@ -315,15 +315,25 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
             asked[start] = idx.reshape(stop - start, k)
         return asked[start]
 
-    if keep_creases:
-        centre, normal, residual = local_planes(points, rows, n, step, compiled, tick, workers)
-        scale = max(float(np.median(residual)), np.finfo(float).tiny)
-
-        def project(start):
+    def blocks(work):
+        # A block a thread, its query on one core: the fit's numpy passes
+        # are single-threaded, so the blocks run side by side instead.
+        def run(start):
             if tick is not None:
                 tick()
             stop = min(start + step, n)
-            idx = rows(start, stop)
+            work(start, stop, rows(start, stop))
+        for_each_block(run, range(0, n, step), workers)
+
+    if keep_creases:
+        centre, normal, residual = local_planes(points, blocks, n, compiled)
+        # The noise's scale; a cloud mostly exact but for a noisy part (its
+        # median 0) must still give every point a finite weight on its own
+        # plane, which holds the point: residual_own >= height_own² / k.
+        scale = max(float(np.median(residual)), 1e-12 * float(residual.mean()),
+                    np.finfo(float).tiny)
+
+        def weighted(start, stop, idx):
             height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx],
                                normal[idx])
             log_w = -(residual[idx] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
@@ -332,56 +342,47 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
             out[start:stop] = points[start:stop] - np.einsum("bj,bj,bjd->bd", w, height,
                                                              normal[idx])
 
-        for_each_block(project, range(0, n, step), workers)
+        blocks(weighted)
         return out
 
-    def project(start):
-        # A block a thread, its query on one core: the fit's numpy passes
-        # are single-threaded, so the blocks run side by side instead.
-        if tick is not None:
-            tick()
-        stop = min(start + step, n)
-        idx = rows(start, stop)
+    def own(start, stop, idx):
         if compiled is not None:
             compiled.project_to_planes(points, np.ascontiguousarray(idx, dtype=np.int64),
                                        out[start:stop])
             return
-        nb = points[idx]                                                 # (b, k, 3)
-        centre = nb.mean(axis=1)
-        d = nb - centre[:, None, :]
-        _, vec = np.linalg.eigh(np.einsum("bki,bkj->bij", d, d))
-        normal = vec[:, :, 0]
+        centre, normal, _ = _planes_of(points[idx])
         p = points[start:stop]
         out[start:stop] = p - np.einsum("bd,bd->b", p - centre, normal)[:, None] * normal
 
-    for_each_block(project, range(0, n, step), workers)
+    blocks(own)
     return out
 
 
-def local_planes(points: np.ndarray, rows, n: int, step: int, compiled, tick=None,
-                 workers: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The least-squares plane of each point's neighbourhood, rows(start,
-    stop) (b, k) giving the points of those of points start to stop:
-    centroids (N, 3), unit normals (N, 3), either sign, and the mean squared
-    height of the neighbourhood above its plane (N,), in the points' units
-    squared. In blocks of ``step``, on up to ``workers`` threads."""
+def local_planes(points: np.ndarray, blocks, n: int,
+                 compiled) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares plane of each point's neighbourhood: centroids
+    (N, 3), unit normals (N, 3), either sign, and the mean squared height of
+    the neighbourhood above its plane (N,), in the points' units squared.
+    blocks(work) calls work(start, stop, rows) for blocks of the N points,
+    rows (b, k) the points of each one's neighbourhood (as
+    project_to_local_planes does); compiled: the kernels, or None."""
     centre, normal, residual = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
 
-    def fit(start):
-        if tick is not None:
-            tick()
-        stop = min(start + step, n)
-        idx = rows(start, stop)
+    def fit(start, stop, idx):
         if compiled is not None:
             compiled.plane_fits(points, np.ascontiguousarray(idx, dtype=np.int64),
                                 centre[start:stop], normal[start:stop], residual[start:stop])
             return
-        nb = points[idx]
-        c = nb.mean(axis=1)
-        d = nb - c[:, None, :]
-        values, vec = np.linalg.eigh(np.einsum("bki,bkj->bij", d, d) / idx.shape[1])
-        centre[start:stop], normal[start:stop] = c, vec[:, :, 0]
-        residual[start:stop] = np.maximum(values[:, 0], 0.0)
+        centre[start:stop], normal[start:stop], residual[start:stop] = _planes_of(points[idx])
 
-    for_each_block(fit, range(0, n, step), workers)
+    blocks(fit)
     return centre, normal, residual
+
+
+def _planes_of(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares planes of B neighbourhoods nb (B, k, 3): centroids
+    (B, 3), unit normals (B, 3) and mean squared heights above them (B,)."""
+    centre = nb.mean(axis=1)
+    d = nb - centre[:, None, :]
+    values, vec = np.linalg.eigh(np.einsum("bki,bkj->bij", d, d) / nb.shape[1])
+    return centre, vec[:, :, 0], np.maximum(values[:, 0], 0.0)

@@ -696,6 +696,17 @@ def _centred_scatter(points, row, divisor, scatter):
     return cx, cy, cz
 
 
+@numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _least_squares_plane(points, row, scatter, vectors):
+    """The centroid (x, y, z) and unit normal (x, y, z) of the least-squares
+    plane of the points ``row`` indexes: the scatter's least principal
+    direction, by Jacobi rotations (scatter and vectors (3, 3) are work)."""
+    cx, cy, cz = _centred_scatter(points, row, 1.0, scatter)
+    symmetric_eigen(scatter, vectors)
+    low = smallest(scatter)
+    return cx, cy, cz, vectors[0, low], vectors[1, low], vectors[2, low]
+
+
 @njit
 def project_to_planes(points, neighbourhoods, out):
     """out[b] = points[neighbourhoods[b, 0]] moved onto the least-squares
@@ -705,10 +716,7 @@ def project_to_planes(points, neighbourhoods, out):
     scatter's least principal direction."""
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(neighbourhoods.shape[0]):
-        cx, cy, cz = _centred_scatter(points, neighbourhoods[b], 1.0, scatter)
-        symmetric_eigen(scatter, vectors)
-        low = smallest(scatter)
-        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        cx, cy, cz, nx, ny, nz = _least_squares_plane(points, neighbourhoods[b], scatter, vectors)
         p = neighbourhoods[b, 0]
         px, py, pz = points[p, 0], points[p, 1], points[p, 2]
         h = (px - cx) * nx + (py - cy) * ny + (pz - cz) * nz
@@ -727,10 +735,7 @@ def plane_fits(points, neighbourhoods, centre, normal, residual):
     m = neighbourhoods.shape[1]
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(neighbourhoods.shape[0]):
-        cx, cy, cz = _centred_scatter(points, neighbourhoods[b], 1.0, scatter)
-        symmetric_eigen(scatter, vectors)
-        low = smallest(scatter)
-        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        cx, cy, cz, nx, ny, nz = _least_squares_plane(points, neighbourhoods[b], scatter, vectors)
         total = 0.0
         for j in range(m):
             q = neighbourhoods[b, j]
