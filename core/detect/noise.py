@@ -304,16 +304,21 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
     compiled = kernels.load(tick)
     points = np.ascontiguousarray(points, dtype=np.float64)
-    asked = {}  # the rows the tree gave, for the second pass of keep_creases
+    # The rows the tree gave, kept only for keep_creases' second pass: the
+    # plain projection reads each block's rows once.
+    asked = {}
 
     def rows(start, stop):
         if known:
             return np.concatenate([np.arange(start, stop)[:, None], neighbours[start:stop, :k - 1]],
                                   axis=1)
-        if start not in asked:
-            _, idx = tree.query(points[start:stop], k=k, workers=1)
-            asked[start] = idx.reshape(stop - start, k)
-        return asked[start]
+        if start in asked:
+            return asked[start]
+        _, idx = tree.query(points[start:stop], k=k, workers=1)
+        idx = idx.reshape(stop - start, k)
+        if keep_creases:
+            asked[start] = idx
+        return idx
 
     def blocks(work):
         # A block a thread, its query on one core: the fit's numpy passes
@@ -334,13 +339,12 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                     np.finfo(float).tiny)
 
         def weighted(start, stop, idx):
-            height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx],
-                               normal[idx])
+            planes = normal[idx]                                         # (b, k, 3)
+            height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx], planes)
             log_w = -(residual[idx] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
             w = np.exp(log_w - log_w.max(axis=1, keepdims=True))
             w /= w.sum(axis=1, keepdims=True)
-            out[start:stop] = points[start:stop] - np.einsum("bj,bj,bjd->bd", w, height,
-                                                             normal[idx])
+            out[start:stop] = points[start:stop] - np.einsum("bj,bj,bjd->bd", w, height, planes)
 
         blocks(weighted)
         return out
