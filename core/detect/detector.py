@@ -320,10 +320,11 @@ def detect(points, params: Parameters = Parameters(),
     # unflagged points are left out of the vote: the larger runs need not
     # test them (core/detect/scale_vote.py).
     skip = first["flat"] & ~runs[0].is_feature
+    budget = scale_vote.line_budget(params)
     for i, larger in enumerate(settings[1:], start=1):
         runs.append(_detect_at(given, larger, share(i), cancel, workers, False, t0,
-                               line_budget=scale_vote.line_budget(params),
-                               exact=first["exact"], skip=skip, known_folds=first["folds"]))
+                               line_budget=budget, exact=first["exact"], skip=skip,
+                               known_folds=first["folds"]))
     feature, kind, angle, k_used, sigma_used = scale_vote.combine(runs, skip)
     swept = runs[0].tuning
     if swept is not None:
