@@ -331,7 +331,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         for_each_block(run, range(0, n, step), workers)
 
     if keep_creases:
-        centre, normal, residual = local_planes(points, blocks, n, compiled)
+        centre, normal, residual = local_planes(points, blocks, compiled)
         # The noise's scale; a cloud mostly exact but for a noisy part (its
         # median 0) must still give every point a finite weight on its own
         # plane, which holds the point: residual_own >= height_own² / k.
@@ -362,7 +362,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     return out
 
 
-def local_planes(points: np.ndarray, blocks, n: int,
+def local_planes(points: np.ndarray, blocks,
                  compiled) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The least-squares plane of each point's neighbourhood: centroids
     (N, 3), unit normals (N, 3), either sign, and the mean squared height of
@@ -370,6 +370,7 @@ def local_planes(points: np.ndarray, blocks, n: int,
     blocks(work) calls work(start, stop, rows) for blocks of the N points,
     rows (b, k) the points of each one's neighbourhood (as
     project_to_local_planes does); compiled: the kernels, or None."""
+    n = len(points)
     centre, normal, residual = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
 
     def fit(start, stop, idx):
