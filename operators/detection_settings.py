@@ -105,7 +105,8 @@ _ADVANCED = (
     ("gap_reach", "Gap Reach", dict(min=0.0, max=10.0),
      "... and within this many spacings of one of them"),
     ("fold_k", "Fold k", dict(min=0, max=256),
-     "Noisy clouds: neighbours of the test for the rims of thin sheets (0: off)"),
+     "Noisy clouds: neighbours of the tests for thin plates (their rims, and rows that keep "
+     "each point's own sheet) (0: off)"),
     ("exact_line_share", "Exact Line Share", dict(min=0.01, max=1.0, subtype="FACTOR"),
      "A cloud is exact when its median point has this share of its lines repeated"),
     ("min_triangle_sine", "Min Triangle Sine", dict(min=0.0, max=0.99),

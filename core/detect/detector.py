@@ -46,6 +46,7 @@ from .noise import (
     project_to_local_planes,
 )
 from .parameters import Parameters
+from .sheets import cloud_holds_sheets, own_sheet_rows
 from .sigma_sweep import first_pass_flips
 from .tuning import RANGE, Tuning, gather
 
@@ -165,7 +166,8 @@ def _noise_at_k(frame, rows, sample, nominal, params: Parameters, prog: Progress
 
 
 def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress,
-                  workers: int, first_nu: float | None = None, reach=None):
+                  workers: int, first_nu: float | None = None, reach=None, own=None,
+                  wide=None):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes while the noise
     floor is above the target), their k neighbours (strided where it still
@@ -175,7 +177,11 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     reach: the typical reach of the rows, for the cells' queries
     (neighbourhoods.nearest_neighbours); a projection moves the points by
     about the noise, far less than a neighbourhood's reach, so the one
-    measured on the given points serves the projected ones too."""
+    measured on the given points serves the projected ones too. own: the
+    points' rows of their own sheet (sheets.own_sheet_rows), where the
+    cloud holds two sheets anywhere, else None; wide: their wider rows
+    (N, fold_k + 1), itself first, where known. The rows returned are then
+    the own sheet's, of the points as returned."""
     n = len(frame)
     k_small = min(k for k, _ in nominal)
     target = np.radians(params.noise_target_deg)
@@ -195,14 +201,29 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # Noise above the target hides the faces from the triangles' normals:
         # projecting onto the local planes removes it across the surface.
         keep = projected == 0 and nu <= CREASE_KEEPING_NOISE * target
+        # A crease-keeping projection weighs its planes by their roughness,
+        # so its planes must be of one sheet each (core/detect/sheets.py);
+        # the plain one pulls a thin plate's sheets together, which hides its
+        # inside from the clustering and leaves its rims to the fold test.
+        use = own if keep and own is not None else neighbours
         frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=neighbours,
+                                        workers=workers, neighbours=use,
                                         keep_creases=keep)
         tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
         nu = measured(frame, neighbours)
         projected += 1
+    if projected:
+        own = None
+        # The wider rows of the points as given: a projection moves a point by
+        # about the noise, far less than their reach.
+        if wide is not None and cloud_holds_sheets(frame, wide[sample], workers):
+            own, _ = own_sheet_rows(frame, wide, params.k, plain=neighbours, workers=workers,
+                                    tick=prog.tick)
+            nu = measured(frame, own)
+    if own is not None:
+        neighbours = own
     plain = neighbours
     stride, _ = choose_stride(frame, tree, params.k, params.min_triangle_sine,
                               params.noise_quantile, target, tick=prog.tick, known={1: nu},
@@ -389,17 +410,26 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     # On an exact cloud ties are everywhere, and the tree alone decides
     # their order; elsewhere the cells answer (core/detect/cell_grid.py).
     reach = None if exact else (params.k, _typical_reach(frame, probe, sample))
-    fold_rows = None
-    if (first_nu is not None and first_nu > np.radians(params.noise_target_deg)
-            and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k
-            and known_folds is None):
-        neighbours, fold_rows = nearest_with_wide(frame, params.k, fold_k, tree, tick=prog.tick,
-                                                  workers=workers, reach=reach)
-    else:
+    # The fold test's wider rows (core/detect/folds.py), which the sheets'
+    # test reads too (core/detect/sheets.py): on a cloud that will be
+    # projected, and on one whose noise sample holds two sheets.
+    wide_rows = None
+    if not exact and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k:
+        if first_nu > np.radians(params.noise_target_deg) or cloud_holds_sheets(
+                frame, np.c_[sample, neighbours_of(frame, sample, fold_k, tree, workers=workers,
+                                                   cells=True, tick=prog.tick)], workers):
+            neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
+                                                      tick=prog.tick, workers=workers,
+                                                      reach=reach)
+    if wide_rows is None:
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
+    own = None
+    if wide_rows is not None and cloud_holds_sheets(frame, wide_rows[sample], workers):
+        own, _ = own_sheet_rows(frame, wide_rows, params.k, plain=neighbours, workers=workers,
+                                tick=prog.tick)
     prog.stage(0.22, 0.27)
-    spacing = local_spacing(frame, neighbours, tick=prog.tick)
+    spacing = local_spacing(frame, neighbours if own is None else own, tick=prog.tick)
     prog.stage(0.27, 0.3)
     projected = False
     plain = neighbours
@@ -410,7 +440,10 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
         raw = frame
         frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
                                                                    nominal, params, prog,
-                                                                   workers, first_nu, reach)
+                                                                   workers, first_nu, reach,
+                                                                   own, wide_rows)
+        if not projected:
+            wide_rows = None  # only the fold test reads them again, on projected clouds
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     # σ and the flatness threshold are never below the noise floor's angle.
     floor_sigma = params.noise_factor * floor[params.k]
@@ -483,8 +516,8 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
         # On the unprojected points: the projection pulls a thin plate's two
         # sheets together, which is what the test looks for.
         fold_set = fold_points(raw, tree, fold_k, tick=prog.tick, workers=workers,
-                               rows=fold_rows)
-    del fold_rows
+                               rows=wide_rows)
+    del wide_rows
     if report is not None and fold_set is not None:
         report["folds"] = _input_rows(fold_set, copies)
     folds = None if fold_set is None else fold_set & ~features

@@ -280,6 +280,8 @@ def _try_each(k) -> None:
     k.plane_fits(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)),
                  np.empty((1, 3)), np.empty(1))
     k.plane_moments(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, np.empty(1), np.empty(1))
+    k.own_sheet_rows(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, 3, 0.1, 0.375,
+                     np.empty((1, 2), dtype=np.int64), np.empty(1, dtype=bool))
     lines = np.zeros((1, 3, 3))
     lines[0, :, 2] = 1.0
     k.cluster_labels(lines, np.ones((1, 3), dtype=bool), np.full(1, 0.1),

@@ -946,3 +946,118 @@ def cell_keys(points, axes, low, size, dims, moved, key):
             c = min(int(math.floor((v - low[d]) / size)), dims[d] - 1)
             k = k * dims[d] + c
         key[a] = k
+
+
+@njit
+def _half_heights(t, m, tau):
+    """The mean height above the split tau and below it (0 for an empty
+    half), and the count above."""
+    su = sd = 0.0
+    cu = 0
+    for j in range(m):
+        if t[j] > tau:
+            su += t[j]
+            cu += 1
+        else:
+            sd += t[j]
+    return su / max(cu, 1), sd / max(m - cu, 1), cu
+
+
+@njit
+def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
+    """sheets.own_sheet_rows' rows, whose numpy path (sheets.two_planes)
+    it replaces (the normals from Jacobi rotations, so the same within
+    rounding): for each row b of ``wide`` (the point first, then its
+    neighbours, nearest first), two[b] whether it holds two sheets and
+    out[b] (k,) the point's neighbours, its own sheet's first where two."""
+    m = wide.shape[1]
+    d = np.empty((m, 3))
+    t = np.empty(m)
+    scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
+    for b in range(wide.shape[0]):
+        row = wide[b]
+        cx, cy, cz = _centred_scatter(points, row, 1.0, scatter)
+        for j in range(m):
+            q = row[j]
+            d[j, 0], d[j, 1], d[j, 2] = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
+        symmetric_eigen(scatter, vectors)
+        low = smallest(scatter)
+        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
+        tau = 0.0
+        for _ in range(rounds):
+            for j in range(m):
+                t[j] = d[j, 0] * nx + d[j, 1] * ny + d[j, 2] * nz
+            for _ in range(2):
+                mu, md, cu = _half_heights(t, m, tau)
+                tau = 0.5 * (mu + md)
+            ux = uy = uz = lx = ly = lz = 0.0
+            cu = 0
+            for j in range(m):
+                if t[j] > tau:
+                    ux += d[j, 0]
+                    uy += d[j, 1]
+                    uz += d[j, 2]
+                    cu += 1
+                else:
+                    lx += d[j, 0]
+                    ly += d[j, 1]
+                    lz += d[j, 2]
+            cu1, cl1 = max(cu, 1), max(m - cu, 1)
+            ux, uy, uz, lx, ly, lz = ux / cu1, uy / cu1, uz / cu1, lx / cl1, ly / cl1, lz / cl1
+            xx = yy = zz = xy = xz = yz = 0.0
+            for j in range(m):
+                if t[j] > tau:
+                    ex, ey, ez = d[j, 0] - ux, d[j, 1] - uy, d[j, 2] - uz
+                else:
+                    ex, ey, ez = d[j, 0] - lx, d[j, 1] - ly, d[j, 2] - lz
+                xx += ex * ex
+                yy += ey * ey
+                zz += ez * ez
+                xy += ex * ey
+                xz += ex * ez
+                yz += ey * ez
+            scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx, yy, zz
+            scatter[0, 1] = scatter[1, 0] = xy
+            scatter[0, 2] = scatter[2, 0] = xz
+            scatter[1, 2] = scatter[2, 1] = yz
+            symmetric_eigen(scatter, vectors)
+            low = smallest(scatter)
+            ax, ay, az = vectors[0, low], vectors[1, low], vectors[2, low]
+            if ax * nx + ay * ny + az * nz < 0:
+                ax, ay, az = -ax, -ay, -az
+            nx, ny, nz = ax, ay, az
+        mean = 0.0
+        for j in range(m):
+            t[j] = d[j, 0] * nx + d[j, 1] * ny + d[j, 2] * nz
+            mean += t[j]
+        mean /= m
+        mu, md, _ = _half_heights(t, m, tau)
+        inside = total = spread = 0.0
+        for j in range(m):
+            fx, fy, fz = d[j, 0] - t[j] * nx, d[j, 1] - t[j] * ny, d[j, 2] - t[j] * nz
+            spread += fx * fx + fy * fy + fz * fz
+            if t[j] > tau:
+                inside += (t[j] - mu) ** 2
+            else:
+                inside += (t[j] - md) ** 2
+            total += (t[j] - mean) ** 2
+        r = inside / max(total, 2.2250738585072014e-308)
+        rms = math.sqrt(max(spread / m, 2.2250738585072014e-308))
+        fx, fy, fz = d[0, 0] - t[0] * nx, d[0, 1] - t[0] * ny, d[0, 2] - t[0] * nz
+        offset = math.sqrt(fx * fx + fy * fy + fz * fz) / rms
+        is_two = r < max_split and offset < max_offset
+        two[b] = is_two
+        if not is_two:
+            for j in range(k):
+                out[b, j] = row[j + 1]
+            continue
+        side = t[0] > tau
+        filled = 0
+        for j in range(1, m):
+            if filled < k and (t[j] > tau) == side:
+                out[b, filled] = row[j]
+                filled += 1
+        for j in range(1, m):
+            if filled < k and (t[j] > tau) != side:
+                out[b, filled] = row[j]
+                filled += 1

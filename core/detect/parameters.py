@@ -152,8 +152,10 @@ class Parameters:
     #: more densely in that plane than on one sheet, each test halfway
     #: between its two cases (folds.MIN_OFFSET, folds.MIN_DENSITY_RATIO). Our
     #: addition; the value is the best on the noisy benchmark plate
-    #: (docs/results.md, fold_k). ``fold_k`` 0 turns the test off; otherwise
-    #: at least 6.
+    #: (docs/results.md, fold_k). The same rows serve the sheets' test on
+    #: every cloud that is not exact (core/detect/sheets.py): where they hold
+    #: two parallel sheets, a point's neighbours are its own sheet's.
+    #: ``fold_k`` 0 turns both tests off; otherwise at least 6.
     fold_k: int = 60
     #: A cloud is exact (samples lying exactly on their surfaces, as the
     #: vertices of a CAD mesh are) when the median point of the noise sample
