@@ -218,7 +218,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         own = None
         # The wider rows of the points as given: a projection moves a point by
         # about the noise, far less than their reach.
-        if wide is not None and cloud_holds_sheets(frame, wide[sample], workers):
+        if wide is not None and cloud_holds_sheets(frame, wide[sample], workers, prog.tick):
             own, _ = own_sheet_rows(frame, wide, params.k, plain=neighbours, workers=workers,
                                     tick=prog.tick)
             nu = measured(frame, own)
@@ -414,18 +414,26 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     # test reads too (core/detect/sheets.py): on a cloud that will be
     # projected, and on one whose noise sample holds two sheets.
     wide_rows = None
+    sheets = False
     if not exact and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k:
-        if first_nu > np.radians(params.noise_target_deg) or cloud_holds_sheets(
-                frame, np.c_[sample, neighbours_of(frame, sample, fold_k, tree, workers=workers,
-                                                   cells=True, tick=prog.tick)], workers):
+        if first_nu > np.radians(params.noise_target_deg):
             neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
                                                       tick=prog.tick, workers=workers,
                                                       reach=reach)
+            sheets = cloud_holds_sheets(frame, wide_rows[sample], workers, prog.tick)
+        else:
+            rows = np.c_[sample, neighbours_of(frame, sample, fold_k, tree, workers=workers,
+                                               cells=True, tick=prog.tick)]
+            sheets = cloud_holds_sheets(frame, rows, workers, prog.tick)
+            if sheets:
+                neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
+                                                          tick=prog.tick, workers=workers,
+                                                          reach=reach)
     if wide_rows is None:
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
     own = None
-    if wide_rows is not None and cloud_holds_sheets(frame, wide_rows[sample], workers):
+    if sheets:
         own, _ = own_sheet_rows(frame, wide_rows, params.k, plain=neighbours, workers=workers,
                                 tick=prog.tick)
     prog.stage(0.22, 0.27)

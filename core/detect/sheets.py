@@ -49,12 +49,14 @@ from .folds import MIN_OFFSET
 #: (g > 6σ), which is r < 1/10. One noisy sheet gives three times as much.
 MAX_SPLIT = 0.1
 #: The share of the noise sample (noise.noise_sample) that must hold two
-#: sheets before the cloud's rows are tested: the test costs about a second
-#: per million points and thread, and on a cloud without thin parts it
+#: sheets before the cloud's rows are tested: the test costs about 4 s per
+#: million points on one thread, and on a cloud without thin parts it
 #: finds next to nothing (under 1 % on every model of the development
 #: corpus without thin walls, docs/results.md, Two sheets in a neighbourhood).
 MIN_CLOUD_SHARE = 0.01
-#: Rounds of the alternation: the plate's normal settles in two.
+#: Rounds of the alternation. The points found to hold two sheets after 0,
+#: 1, 2, 3 and 5 rounds, on the test plate at 0.5 spacings of noise: 7,946,
+#: 17,052, 17,857, 17,986, 18,018 (at 0.3: 11,475 to 18,492).
 ROUNDS = 3
 #: Points per block: bounds the (block, m, 3) arrays of the numpy path.
 BLOCK = 4096
@@ -67,9 +69,9 @@ def _least(scatter: np.ndarray) -> np.ndarray:
 def two_planes(points: np.ndarray, rows: np.ndarray):
     """The two-parallel-planes fit of each row of ``rows`` (B, m) indices
     into points (N, 3), the point itself first: r (B,) (module docstring),
-    offset (B,), the
-    point's in-plane distance from the centroid over the RMS radius, and
-    own (B, m) bool, the members on the point's side of the split."""
+    offset (B,), the point's in-plane distance from the centroid over the
+    RMS radius, and own (B, m) bool, the members on the point's side of the
+    split."""
     nb = points[rows]
     d = nb - nb.mean(axis=1, keepdims=True)
     normal = _least(np.matmul(d.transpose(0, 2, 1), d))
@@ -110,11 +112,13 @@ def holds_two_sheets(r, offset) -> np.ndarray:
 
 
 def cloud_holds_sheets(points: np.ndarray, sample_rows: np.ndarray,
-                       workers: Optional[int] = None) -> bool:
+                       workers: Optional[int] = None,
+                       tick: Optional[Callable[[], None]] = None) -> bool:
     """Whether at least MIN_CLOUD_SHARE of the sample's wide rows
-    ``sample_rows`` (S, m), each point itself first, hold two sheets."""
+    ``sample_rows`` (S, m), each point itself first, hold two sheets.
+    tick: as :func:`own_sheet_rows` takes it."""
     # Small blocks, so that the sample's few thousand rows share the threads.
-    _, count = own_sheet_rows(points, sample_rows, 1, workers=workers, block=1024)
+    _, count = own_sheet_rows(points, sample_rows, 1, workers=workers, tick=tick, block=1024)
     return count >= MIN_CLOUD_SHARE * len(sample_rows)
 
 
@@ -129,11 +133,12 @@ def own_sheet_rows(points: np.ndarray, wide: np.ndarray, k: int,
     nearest of ``wide``. And how many points hold two sheets. points (N,
     3), any unit (the measures are scale-free); wide may hold the rows of
     some of them only (N is then its length). tick: called between blocks
-    of ``block`` rows."""
+    of ``block`` rows, and while the kernels load (a first session compiles
+    them), so that a cancel is heard; it may raise to stop."""
     n = len(wide)
     out = np.empty((n, k), dtype=np.int64)
     counts = {}
-    compiled = kernels.load()
+    compiled = kernels.load(tick)
     points = np.ascontiguousarray(points, dtype=np.float64)
 
     def run(start):
