@@ -104,3 +104,13 @@ def test_a_cloud_without_thin_parts_is_detected_as_before(monkeypatch):
     got = detect(hole).is_feature
     monkeypatch.setattr(sheets, "MAX_SPLIT", 0.0)
     assert np.array_equal(got, detect(hole).is_feature)
+
+
+def test_after_plain_rounds_the_rows_are_plain(monkeypatch):
+    """Under 0.9 spacings of noise the plain projection pulls the plate's
+    sheets together (the fold test then finds its rims): no row keeps a
+    sheet, and the flags are those without the sheets' test."""
+    (plate, _, _), _, _ = noisy_sheets(0.9)
+    got = detect(plate).is_feature
+    monkeypatch.setattr(sheets, "MAX_SPLIT", 0.0)
+    assert np.array_equal(got, detect(plate).is_feature)

@@ -197,6 +197,7 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
 
     nu = measured(frame, neighbours) if first_nu is None else first_nu
     projected = 0
+    pulled = False
     while nu > target and projected < DENOISE_ROUNDS:
         # Noise above the target hides the faces from the triangles' normals:
         # projecting onto the local planes removes it across the surface.
@@ -214,11 +215,18 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
                                         reach=reach)
         nu = measured(frame, neighbours)
         projected += 1
+        pulled = pulled or not keep
     if projected:
         own = None
-        # The wider rows of the points as given: a projection moves a point by
-        # about the noise, far less than their reach.
-        if wide is not None and cloud_holds_sheets(frame, wide[sample], workers, prog.tick):
+        # After crease-keeping rounds alone the sheets are apart and cleaner,
+        # and the test runs again, on the wider rows of the points as given (a
+        # projection moves a point by about the noise, far less than their
+        # reach). A plain round pulls a plate's sheets partly together, and a
+        # split of what is left cost ABC 7041 and 7023 at 0.4 to 0.6 % noise
+        # (docs/results.md, Two sheets in a neighbourhood): there the
+        # clustering reads the plain rows, and the fold test the rims.
+        if (not pulled and wide is not None
+                and cloud_holds_sheets(frame, wide[sample], workers, prog.tick)):
             own, _ = own_sheet_rows(frame, wide, params.k, plain=neighbours, workers=workers,
                                     tick=prog.tick)
             nu = measured(frame, own)
