@@ -458,7 +458,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
                                                                    nominal, params, prog,
                                                                    workers, first_nu, reach,
                                                                    own, wide_rows)
-        if not projected:
+        if not projected or known_folds is not None:
             wide_rows = None  # only the fold test reads them again, on projected clouds
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     # σ and the flatness threshold are never below the noise floor's angle.

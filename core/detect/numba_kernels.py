@@ -664,21 +664,10 @@ def repeated_share(points, centres, neighbours, k, min_sine, cos_limit, out):
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
-def _centred_scatter(points, row, divisor, scatter):
-    """The centroid (x, y, z) of the points ``row`` (M,) indexes, and their
-    scatter about it over ``divisor`` into scatter (3, 3): 1 gives the sums
-    of products (a division by 1 is exact), M their covariance. Scalar sums,
-    as in _deviation (with _add_outer the fold moments took 4 % longer)."""
-    m = row.shape[0]
-    cx = cy = cz = 0.0
-    for j in range(m):
-        q = row[j]
-        cx += points[q, 0]
-        cy += points[q, 1]
-        cz += points[q, 2]
-    cx /= m
-    cy /= m
-    cz /= m
+def _scatter_about(points, row, m, cx, cy, cz, divisor, scatter):
+    """scatter (3, 3): the sums of products of the points ``row[:m]``
+    indexes, about (cx, cy, cz), over ``divisor``. Scalar sums, as in
+    _deviation (with _add_outer the fold moments took 4 % longer)."""
     xx = yy = zz = xy = xz = yz = 0.0
     for j in range(m):
         q = row[j]
@@ -693,6 +682,24 @@ def _centred_scatter(points, row, divisor, scatter):
     scatter[0, 1] = scatter[1, 0] = xy / divisor
     scatter[0, 2] = scatter[2, 0] = xz / divisor
     scatter[1, 2] = scatter[2, 1] = yz / divisor
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _centred_scatter(points, row, divisor, scatter):
+    """The centroid (x, y, z) of the points ``row`` (M,) indexes, and their
+    scatter about it over ``divisor`` into scatter (3, 3): 1 gives the sums
+    of products (a division by 1 is exact), M their covariance."""
+    m = row.shape[0]
+    cx = cy = cz = 0.0
+    for j in range(m):
+        q = row[j]
+        cx += points[q, 0]
+        cy += points[q, 1]
+        cz += points[q, 2]
+    cx /= m
+    cy /= m
+    cz /= m
+    _scatter_about(points, row, m, cx, cy, cz, divisor, scatter)
     return cx, cy, cz
 
 
@@ -972,6 +979,8 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
     out[b] (k,) the point's neighbours, its own sheet's first where two."""
     m = wide.shape[1]
     d = np.empty((m, 3))
+    e = np.empty((m, 3))
+    ident = np.arange(m)
     t = np.empty(m)
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(wide.shape[0]):
@@ -1004,22 +1013,12 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
                     lz += d[j, 2]
             cu1, cl1 = max(cu, 1), max(m - cu, 1)
             ux, uy, uz, lx, ly, lz = ux / cu1, uy / cu1, uz / cu1, lx / cl1, ly / cl1, lz / cl1
-            xx = yy = zz = xy = xz = yz = 0.0
             for j in range(m):
                 if t[j] > tau:
-                    ex, ey, ez = d[j, 0] - ux, d[j, 1] - uy, d[j, 2] - uz
+                    e[j, 0], e[j, 1], e[j, 2] = d[j, 0] - ux, d[j, 1] - uy, d[j, 2] - uz
                 else:
-                    ex, ey, ez = d[j, 0] - lx, d[j, 1] - ly, d[j, 2] - lz
-                xx += ex * ex
-                yy += ey * ey
-                zz += ez * ez
-                xy += ex * ey
-                xz += ex * ez
-                yz += ey * ez
-            scatter[0, 0], scatter[1, 1], scatter[2, 2] = xx, yy, zz
-            scatter[0, 1] = scatter[1, 0] = xy
-            scatter[0, 2] = scatter[2, 0] = xz
-            scatter[1, 2] = scatter[2, 1] = yz
+                    e[j, 0], e[j, 1], e[j, 2] = d[j, 0] - lx, d[j, 1] - ly, d[j, 2] - lz
+            _scatter_about(e, ident, m, 0.0, 0.0, 0.0, 1.0, scatter)
             symmetric_eigen(scatter, vectors)
             low = smallest(scatter)
             ax, ay, az = vectors[0, low], vectors[1, low], vectors[2, low]
