@@ -957,8 +957,7 @@ def cell_keys(points, axes, low, size, dims, moved, key):
 
 @njit
 def _half_heights(t, m, tau):
-    """The mean height above the split tau and below it (0 for an empty
-    half), and the count above."""
+    """The mean height above the split tau and below it (0 for an empty half)."""
     su = sd = 0.0
     cu = 0
     for j in range(m):
@@ -967,7 +966,7 @@ def _half_heights(t, m, tau):
             cu += 1
         else:
             sd += t[j]
-    return su / max(cu, 1), sd / max(m - cu, 1), cu
+    return su / max(cu, 1), sd / max(m - cu, 1)
 
 
 @njit
@@ -997,7 +996,7 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
             for j in range(m):
                 t[j] = d[j, 0] * nx + d[j, 1] * ny + d[j, 2] * nz
             for _ in range(2):
-                mu, md, cu = _half_heights(t, m, tau)
+                mu, md = _half_heights(t, m, tau)
                 tau = 0.5 * (mu + md)
             ux = uy = uz = lx = ly = lz = 0.0
             cu = 0
@@ -1030,7 +1029,7 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
             t[j] = d[j, 0] * nx + d[j, 1] * ny + d[j, 2] * nz
             mean += t[j]
         mean /= m
-        mu, md, _ = _half_heights(t, m, tau)
+        mu, md = _half_heights(t, m, tau)
         inside = total = spread = 0.0
         for j in range(m):
             fx, fy, fz = d[j, 0] - t[j] * nx, d[j, 1] - t[j] * ny, d[j, 2] - t[j] * nz
