@@ -709,9 +709,18 @@ def _least_squares_plane(points, row, scatter, vectors):
     plane of the points ``row`` indexes: the scatter's least principal
     direction, by Jacobi rotations (scatter and vectors (3, 3) are work)."""
     cx, cy, cz = _centred_scatter(points, row, 1.0, scatter)
+    nx, ny, nz = _least_axis(scatter, vectors)
+    return cx, cy, cz, nx, ny, nz
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+def _least_axis(scatter, vectors):
+    """The unit direction (x, y, z) of the least principal axis of the
+    symmetric (3, 3) ``scatter``, by Jacobi rotations (scatter is
+    diagonalised in place; vectors (3, 3) is work)."""
     symmetric_eigen(scatter, vectors)
     low = smallest(scatter)
-    return cx, cy, cz, vectors[0, low], vectors[1, low], vectors[2, low]
+    return vectors[0, low], vectors[1, low], vectors[2, low]
 
 
 @njit
@@ -984,13 +993,10 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
     scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
     for b in range(wide.shape[0]):
         row = wide[b]
-        cx, cy, cz = _centred_scatter(points, row, 1.0, scatter)
+        cx, cy, cz, nx, ny, nz = _least_squares_plane(points, row, scatter, vectors)
         for j in range(m):
             q = row[j]
             d[j, 0], d[j, 1], d[j, 2] = points[q, 0] - cx, points[q, 1] - cy, points[q, 2] - cz
-        symmetric_eigen(scatter, vectors)
-        low = smallest(scatter)
-        nx, ny, nz = vectors[0, low], vectors[1, low], vectors[2, low]
         tau = 0.0
         for _ in range(rounds):
             for j in range(m):
@@ -1018,9 +1024,7 @@ def own_sheet_rows(points, wide, k, rounds, max_split, max_offset, out, two):
                 else:
                     e[j, 0], e[j, 1], e[j, 2] = d[j, 0] - lx, d[j, 1] - ly, d[j, 2] - lz
             _scatter_about(e, ident, m, 0.0, 0.0, 0.0, 1.0, scatter)
-            symmetric_eigen(scatter, vectors)
-            low = smallest(scatter)
-            ax, ay, az = vectors[0, low], vectors[1, low], vectors[2, low]
+            ax, ay, az = _least_axis(scatter, vectors)
             if ax * nx + ay * ny + az * nz < 0:
                 ax, ay, az = -ax, -ay, -az
             nx, ny, nz = ax, ay, az
