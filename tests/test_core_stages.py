@@ -14,7 +14,8 @@ from core.detect.gauss_map import line_distances, triangle_lines
 from core.detect.neighbourhoods import nearest_neighbours
 from core.detect.noise import EXACT_LINE_DEG
 from core.evaluation import shapes
-from testdata import REPO, noisy_sheets, random_line_sets, scipy_clusters
+from core.evaluation.metrics import precision_recall_mcc
+from testdata import REPO, box_with_normal_noise, noisy_sheets, random_line_sets, scipy_clusters
 
 
 def _lines_at(points, index, k, min_sine=0.17):
@@ -404,14 +405,37 @@ def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch)
     """The paper's two sheets, their edge at 120° to 140°, with noise of a
     fifth of a spacing: the projection's chamfer would read the crease
     flatter than the 150° bound (a twelfth of the edge found); keeping
-    creases at the first projection finds most of it."""
+    creases at the first projection finds most of it. A plain first round
+    followed by one that keeps creases finds less (the plain one has cut
+    the crease already), and plain rounds alone hardly any."""
     from core.detect import detector
     points, truth, _ = shapes.planes(spacing=0.02, angle_start=120.0, angle_end=140.0)
     noisy = points + np.random.default_rng(0).normal(scale=0.004, size=points.shape)
     found = detect(noisy, Parameters()).is_feature
     assert found[truth].mean() >= 0.8 and found[~truth].mean() < 0.01  # measured 0.871, 20 points
     monkeypatch.setattr(detector, "CREASE_KEEPING_NOISE", 0.0)
-    assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.079
+    recall = detect(noisy, Parameters()).is_feature[truth].mean()
+    assert 0.2 < recall < 0.6, recall  # measured 0.376
+    plain = detector.project_to_local_planes
+    monkeypatch.setattr(detector, "project_to_local_planes",
+                        lambda *args, keep_creases=False, **kw: plain(*args, **kw))
+    assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.000
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_quality_falls_with_the_noise_where_one_plain_round_is_enough(seed):
+    """A random box at 0.5 and 0.6 % of its diagonal of noise along the
+    normals: at 0.5 % one plain projection leaves the noise floor just under
+    the target and σ stays high (MCC 0.288 and 0.285, below 0.298 and
+    0.309 at 0.6 %, where a second round takes the floor further down).
+    A round of the crease-keeping planes after the plain ones takes off the
+    faces what they left: the box scores more at 0.5 % than at 0.6 %
+    (measured 0.364 / 0.304 and 0.350 / 0.292)."""
+    scores = []
+    for percent in (0.5, 0.6):
+        points, truth = box_with_normal_noise(seed, percent)
+        scores.append(precision_recall_mcc(detect(points).is_feature, truth)[2])
+    assert scores[0] >= 0.33 and scores[0] > scores[1] + 0.03, scores
 
 
 def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():

@@ -191,6 +191,16 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     def measured(frame, neighbours) -> float:
         return _noise_at_k(frame, neighbours[sample], sample, nominal, params, prog, workers)
 
+    def project(frame, tree, rows, keep: bool):
+        # One round onto the local planes of the rows given, and the new
+        # points' tree, nearest neighbours and ν.
+        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
+                                        workers=workers, neighbours=rows, keep_creases=keep)
+        tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
+        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
+                                        reach=reach)
+        return frame, tree, neighbours, measured(frame, neighbours)
+
     def capped(floors: dict) -> dict:
         # As _noise_at_k caps ν(k), at every k of the schedule.
         return {k: min(v, floors[k_small]) for k, v in floors.items()}
@@ -207,15 +217,20 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # the plain one pulls a thin plate's sheets together, which hides its
         # inside from the clustering and leaves its rims to the fold test.
         use = own if keep and own is not None else neighbours
-        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=use,
-                                        keep_creases=keep)
-        tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
-        neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
-                                        reach=reach)
-        nu = measured(frame, neighbours)
+        frame, tree, neighbours, nu = project(frame, tree, use, keep)
         projected += 1
         pulled = pulled or not keep
+    if pulled and nu <= target:
+        # The plain rounds brought the noise under the target, where the
+        # crease-keeping planes tell a crease from noise: one round of them
+        # takes most of what is left off the faces without cutting the
+        # creases further, and σ's floor falls with it. Where the plain rounds
+        # left it above, the cloud is not one surface to them (a plate whose
+        # sheets they pulled together), and those planes would cut the noise
+        # into facets that the clustering reads as creases (docs/results.md,
+        # A last round that keeps creases, once the plain ones succeed).
+        frame, tree, neighbours, nu = project(frame, tree, neighbours, True)
+        projected += 1
     if projected:
         own = None
         # After crease-keeping rounds alone the sheets are apart and cleaner,

@@ -30,8 +30,11 @@ point is projected onto the least-squares plane of its nearest neighbours
 the surface before the Gauss map is built, again while ν stays above the
 target, at most ``DENOISE_ROUNDS`` times; the first time, where the noise is
 moderate (:data:`CREASE_KEEPING_NOISE`), in a way that keeps creases rather
-than cutting them to chamfers. Where ν is still above it, the k
-neighbours are spread over a wider disc (:func:`choose_stride`).
+than cutting them to chamfers. Where plain rounds brought ν under the target,
+one more round keeps creases: at that noise its planes tell a crease from
+noise, and it takes off the faces most of what the plain rounds left. Where ν
+is still above the target, the k neighbours are spread over a wider disc
+(:func:`choose_stride`).
 """
 
 from __future__ import annotations
