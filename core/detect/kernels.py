@@ -279,6 +279,11 @@ def _try_each(k) -> None:
     k.project_to_planes(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)))
     k.plane_fits(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)),
                  np.empty((1, 3)), np.empty(1))
+    row = np.array([[0, 1, 2, 3]], dtype=np.int64)
+    k.crease_keeping_heights(points, 0, row, points, points, np.ones(4), 1.0, np.empty((1, 4)),
+                             np.empty((1, 4)))
+    k.crease_keeping_moves(points, 0, row, points, np.zeros((1, 4)), np.ones((1, 4)),
+                           np.empty((1, 3)))
     k.plane_moments(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, np.empty(1), np.empty(1))
     k.own_sheet_rows(points, np.array([[0, 1, 2, 3]], dtype=np.int64), 2, 3, 0.1, 0.375,
                      np.empty((1, 2), dtype=np.int64), np.empty(1, dtype=bool))

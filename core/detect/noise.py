@@ -342,6 +342,16 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                     np.finfo(float).tiny)
 
         def weighted(start, stop, idx):
+            if compiled is not None:
+                idx = np.ascontiguousarray(idx, dtype=np.int64)
+                height, exponent = np.empty(idx.shape), np.empty(idx.shape)
+                compiled.crease_keeping_heights(points, start, idx, centre, normal, residual,
+                                                scale, height, exponent)
+                # numpy's exp, not the kernel's libm: they differ in the last
+                # bit for about a quarter of the values.
+                compiled.crease_keeping_moves(points, start, idx, normal, height,
+                                              np.exp(exponent), out[start:stop])
+                return
             planes = normal[idx]                                         # (b, k, 3)
             height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx], planes)
             log_w = -(residual[idx] / (2.0 * scale)) - height ** 2 / (8.0 * scale)

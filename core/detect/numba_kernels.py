@@ -763,6 +763,74 @@ def plane_fits(points, neighbourhoods, centre, normal, residual):
 
 
 @njit
+def crease_keeping_heights(points, start, rows, centre, normal, residual, scale, height, exponent):
+    """The first half of noise.project_to_local_planes' crease-keeping step,
+    whose numpy path it replaces, for the points start .. start + len(rows):
+    height[i, j] the point's height over the plane (centre, normal,
+    residual: noise.local_planes) of the point rows[i, j], and exponent[i,
+    j] its weight's log, -residual / 2 scale - height² / 8 scale, less the
+    row's largest. The same operations in the same order as the numpy path,
+    and the caller takes numpy's exp of it, so both paths give the same bits."""
+    b, k = rows.shape
+    for i in range(b):
+        p = start + i
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        top = -np.inf
+        for j in range(k):
+            q = rows[i, j]
+            # numpy's einsum sums a row of three as (x + z) + y.
+            h = ((px - centre[q, 0]) * normal[q, 0] + (pz - centre[q, 2]) * normal[q, 2]) \
+                + (py - centre[q, 1]) * normal[q, 1]
+            height[i, j] = h
+            v = -(residual[q] / (2.0 * scale)) - h ** 2 / (8.0 * scale)
+            exponent[i, j] = v
+            top = max(top, v)
+        for j in range(k):
+            exponent[i, j] -= top
+
+
+@njit
+def crease_keeping_moves(points, start, rows, normal, height, weight, out):
+    """The second half: out[i] = the point moved by the weighted mean of its
+    heights over the planes, weight = exp(exponent) (unnormalised). The sum
+    of a row's weights is numpy's pairwise sum of a short row (eight running
+    sums, then a tree), and the mean's terms are added in the numpy path's
+    order, so both paths give the same bits."""
+    b, k = rows.shape
+    partial = np.empty(8)
+    for i in range(b):
+        w = weight[i]
+        if k < 8:
+            total = 0.0
+            for j in range(k):
+                total += w[j]
+        else:
+            for u in range(8):
+                partial[u] = w[u]
+            j = 8
+            while j + 8 <= k:
+                for u in range(8):
+                    partial[u] += w[j + u]
+                j += 8
+            total = ((partial[0] + partial[1]) + (partial[2] + partial[3])) \
+                + ((partial[4] + partial[5]) + (partial[6] + partial[7]))
+            while j < k:
+                total += w[j]
+                j += 1
+        sx, sy, sz = 0.0, 0.0, 0.0
+        for j in range(k):
+            q = rows[i, j]
+            wh = (w[j] / total) * height[i, j]
+            sx += wh * normal[q, 0]
+            sy += wh * normal[q, 1]
+            sz += wh * normal[q, 2]
+        p = start + i
+        out[i, 0] = points[p, 0] - sx
+        out[i, 1] = points[p, 1] - sy
+        out[i, 2] = points[p, 2] - sz
+
+
+@njit
 def plane_moments(points, neighbourhoods, sheet_rank, offset, ratio):
     """folds._plane_moments, whose numpy path it replaces (the plane from
     Jacobi rotations, so the same within rounding): for each row b of
