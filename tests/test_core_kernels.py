@@ -520,3 +520,24 @@ def test_without_a_python_executable_the_kernels_compile_in_the_process(monkeypa
     assert kernels._compile_in_child() is False
     monkeypatch.setattr(sys, "executable", "/nonexistent/bin/python3")
     assert kernels._compile_in_child() is False
+
+
+def test_the_crease_keeping_step_gives_the_same_bits_on_either_path():
+    """noise.crease_keeping_moves from the same planes, compiled and in
+    numpy: equal to the bit (the kernel follows numpy's einsum order and
+    pairwise sum, and leaves the exp to numpy), so moving the step into a
+    kernel changed no flag."""
+    from core.detect.noise import crease_keeping_moves
+    compiled = kernels.load()
+    points = _noisy_hole(noise=0.8)
+    n = len(points)
+    rows = np.concatenate([np.arange(n)[:, None], nearest_neighbours(points, 15)], axis=1)
+    centre, normal, residual = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    compiled.plane_fits(points, rows.astype(np.int64), centre, normal, residual)
+    scale = float(np.median(residual))
+    start = 1000
+    block = rows[start:start + 5000]
+    fast = crease_keeping_moves(points, start, block, (centre, normal, residual), scale, compiled)
+    slow = crease_keeping_moves(points, start, block, (centre, normal, residual), scale, None)
+    assert np.abs(slow - points[start:start + 5000]).max() > 1e-3   # they moved
+    assert np.array_equal(fast, slow)

@@ -342,22 +342,8 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                     np.finfo(float).tiny)
 
         def weighted(start, stop, idx):
-            if compiled is not None:
-                idx = np.ascontiguousarray(idx, dtype=np.int64)
-                height, exponent = np.empty(idx.shape), np.empty(idx.shape)
-                compiled.crease_keeping_heights(points, start, idx, centre, normal, residual,
-                                                scale, height, exponent)
-                # numpy's exp, not the kernel's libm: they differ in the last
-                # bit for about a quarter of the values.
-                compiled.crease_keeping_moves(points, start, idx, normal, height,
-                                              np.exp(exponent), out[start:stop])
-                return
-            planes = normal[idx]                                         # (b, k, 3)
-            height = np.einsum("bjd,bjd->bj", points[start:stop, None, :] - centre[idx], planes)
-            log_w = -(residual[idx] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
-            w = np.exp(log_w - log_w.max(axis=1, keepdims=True))
-            w /= w.sum(axis=1, keepdims=True)
-            out[start:stop] = points[start:stop] - np.einsum("bj,bj,bjd->bd", w, height, planes)
+            out[start:stop] = crease_keeping_moves(points, start, idx, (centre, normal, residual),
+                                                   scale, compiled)
 
         blocks(weighted)
         return out
@@ -373,6 +359,34 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
 
     blocks(own)
     return out
+
+
+def crease_keeping_moves(points: np.ndarray, start: int, rows: np.ndarray, planes, scale: float,
+                         compiled) -> np.ndarray:
+    """(b, 3) the points start .. start + b of ``points`` (N, 3), each moved
+    by the weighted mean of its heights over the planes of the points
+    ``rows`` (b, k) indexes: project_to_local_planes' crease-keeping step.
+    planes: (centre, normal, residual) of every point (local_planes); a
+    plane weighs exp(-residual / 2 scale - height² / 8 scale). compiled: the
+    kernels, which give the same bits, or None."""
+    centre, normal, residual = planes
+    if compiled is not None:
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        height, exponent = np.empty(rows.shape), np.empty(rows.shape)
+        compiled.crease_keeping_heights(points, start, rows, centre, normal, residual, scale,
+                                        height, exponent)
+        moved = np.empty((len(rows), 3))
+        # numpy's exp, not the kernel's libm: they differ in the last bit for
+        # about a quarter of the values.
+        compiled.crease_keeping_moves(points, start, rows, normal, height, np.exp(exponent), moved)
+        return moved
+    own = points[start:start + len(rows)]
+    tilt = normal[rows]                                              # (b, k, 3)
+    height = np.einsum("bjd,bjd->bj", own[:, None, :] - centre[rows], tilt)
+    log_w = -(residual[rows] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
+    w = np.exp(log_w - log_w.max(axis=1, keepdims=True))
+    w /= w.sum(axis=1, keepdims=True)
+    return own - np.einsum("bj,bj,bjd->bd", w, height, tilt)
 
 
 def local_planes(points: np.ndarray, blocks,
