@@ -764,8 +764,9 @@ def plane_fits(points, neighbourhoods, centre, normal, residual):
 
 @njit
 def crease_keeping_heights(points, start, rows, centre, normal, residual, scale, height, exponent):
-    """The first half of noise.project_to_local_planes' crease-keeping step,
-    whose numpy path it replaces, for the points start .. start + len(rows):
+    """The first half of noise.crease_keeping_moves (the crease-keeping
+    projection's step), whose numpy path it replaces, for the points start
+    .. start + len(rows):
     height[i, j] the point's height over the plane (centre, normal,
     residual: noise.local_planes) of the point rows[i, j], and exponent[i,
     j] its weight's log, -residual / 2 scale - height² / 8 scale, less the
