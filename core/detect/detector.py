@@ -439,19 +439,18 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     wide_rows = None
     sheets = False
     if not exact and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k:
-        if first_nu > np.radians(params.noise_target_deg):
-            neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
-                                                      tick=prog.tick, workers=workers,
-                                                      reach=reach)
-            sheets = cloud_holds_sheets(frame, wide_rows[sample], workers, prog.tick)
-        else:
+        noisy = first_nu > np.radians(params.noise_target_deg)
+        if not noisy:
+            # Under the target only the sample's wider rows are asked first.
             rows = np.c_[sample, neighbours_of(frame, sample, fold_k, tree, workers=workers,
                                                cells=True, tick=prog.tick)]
             sheets = cloud_holds_sheets(frame, rows, workers, prog.tick)
-            if sheets:
-                neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
-                                                          tick=prog.tick, workers=workers,
-                                                          reach=reach)
+        if noisy or sheets:
+            neighbours, wide_rows = nearest_with_wide(frame, params.k, fold_k, tree,
+                                                      tick=prog.tick, workers=workers,
+                                                      reach=reach)
+        if noisy:
+            sheets = cloud_holds_sheets(frame, wide_rows[sample], workers, prog.tick)
     if wide_rows is None:
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
