@@ -94,17 +94,18 @@ def noisy_sheets(noise_spacings: float, seed: int = 1):
 def box_with_normal_noise(seed: int, percent: float, size=(4.0, 3.0, 1.2), n: int = 20000):
     """A random box of the development corpus's kind (shapes.random_box) and
     its truth, each sample moved along its face's normal by Gaussian noise
-    of σ = ``percent`` % of the diagonal: the benchmark's noise model
-    (bench/corpus.along_normals), a generator of its own per (seed, percent)."""
+    of σ = ``percent`` % of the diagonal: the benchmark's noise model, by the
+    corpus's own functions (bench/corpus.py), a generator of its own per
+    (seed, percent)."""
+    import sys
+
     import numpy as np
 
     from core.evaluation import shapes
+    bench = os.path.join(REPO, "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    import corpus
     points, truth = shapes.random_box(n, size, seed=seed)
-    s = np.asarray(size, dtype=np.float64)
-    to_face = np.stack([np.abs(points), np.abs(points - s)], axis=2).reshape(n, 6).argmin(axis=1)
-    normals = np.zeros_like(points)
-    normals[np.arange(n), to_face // 2] = np.where(to_face % 2 == 0, -1.0, 1.0)
     rng = np.random.default_rng([seed, int(round(percent * 1000))])
-    sigma = percent / 100.0 * np.linalg.norm(s)
-    return points + normals * rng.normal(0.0, sigma, n)[:, None], truth
-
+    return corpus.along_normals(points, corpus._box_normals(points, size), percent, rng), truth
