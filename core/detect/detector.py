@@ -165,9 +165,8 @@ def _noise_at_k(frame, rows, sample, nominal, params: Parameters, prog: Progress
     return min(floors[params.k], floors[k_small])
 
 
-def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Progress,
-                  workers: int, first_nu: float | None = None, reach=None, own=None,
-                  wide=None):
+def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Progress,
+                  workers: int, first_nu: float | None = None, reach=None, wide=None):
     """The noise remedies of core/detect/noise.py on a cloud that is not exact:
     returns the points (projected onto their local planes while the noise
     floor is above the target), their k neighbours (strided where it still
@@ -177,11 +176,16 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     reach: the typical reach of the rows, for the cells' queries
     (neighbourhoods.nearest_neighbours); a projection moves the points by
     about the noise, far less than a neighbourhood's reach, so the one
-    measured on the given points serves the projected ones too. own: the
-    points' rows of their own sheet (sheets.own_sheet_rows), where the
-    cloud holds two sheets anywhere, else None; wide: their wider rows
-    (N, fold_k + 1), itself first, where known. The rows returned are then
-    the own sheet's, of the points as returned."""
+    measured on the given points serves the projected ones too. rows: a
+    list [neighbours, own] that this function empties, so that it holds the
+    only references and frees each round's rows before it asks for the
+    projected points' (at 1M points an (N, k) array is 160 MB): the points'
+    k nearest neighbours, and their rows of their own sheet
+    (sheets.own_sheet_rows) where the cloud holds two sheets anywhere, else
+    None. wide: their wider rows (N, fold_k + 1), itself first, where known.
+    The rows returned are then the own sheet's, of the points as returned."""
+    neighbours, own = rows
+    rows.clear()
     n = len(frame)
     k_small = min(k for k, _ in nominal)
     target = np.radians(params.noise_target_deg)
@@ -191,15 +195,12 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
     def measured(frame, neighbours) -> float:
         return _noise_at_k(frame, neighbours[sample], sample, nominal, params, prog, workers)
 
-    def project(frame, tree, rows, keep: bool):
-        # One round onto the local planes of the rows given, and the new
-        # points' tree, nearest neighbours and ν.
-        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=rows, keep_creases=keep)
+    def requery(frame):
+        # The projected points' tree, nearest neighbours and ν.
         tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
         neighbours = nearest_neighbours(frame, params.k, tree, tick=prog.tick, workers=workers,
                                         reach=reach)
-        return frame, tree, neighbours, measured(frame, neighbours)
+        return tree, neighbours, measured(frame, neighbours)
 
     def capped(floors: dict) -> dict:
         # As _noise_at_k caps ν(k), at every k of the schedule.
@@ -217,7 +218,12 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # the plain one pulls a thin plate's sheets together, which hides its
         # inside from the clustering and leaves its rims to the fold test.
         use = own if keep and own is not None else neighbours
-        frame, tree, neighbours, nu = project(frame, tree, use, keep)
+        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
+                                        workers=workers, neighbours=use, keep_creases=keep)
+        # Nothing reads these rows again, nor the sheets' rows of the points
+        # as given: freed before the projected points' rows are asked for.
+        use = neighbours = own = None
+        tree, neighbours, nu = requery(frame)
         projected += 1
         pulled = pulled or not keep
     if pulled and nu <= target:
@@ -229,10 +235,12 @@ def _noise_floors(frame, tree, neighbours, nominal, params: Parameters, prog: Pr
         # sheets they pulled together), and those planes would cut the noise
         # into facets that the clustering reads as creases (docs/results.md,
         # A last round that keeps creases, once the plain ones succeed).
-        frame, tree, neighbours, nu = project(frame, tree, neighbours, True)
+        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
+                                        workers=workers, neighbours=neighbours, keep_creases=True)
+        neighbours = None
+        tree, neighbours, nu = requery(frame)
         projected += 1
     if projected:
-        own = None
         # After crease-keeping rounds alone the sheets are apart and cleaner,
         # and the test runs again, on the wider rows of the points as given (a
         # projection moves a point by about the noise, far less than their
@@ -468,12 +476,25 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
         floor = {k: 0.0 for k, _ in nominal}
     else:
         raw = frame
-        frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, neighbours,
-                                                                   nominal, params, prog,
-                                                                   workers, first_nu, reach,
-                                                                   own, wide_rows)
-        if not projected or known_folds is not None:
-            wide_rows = None  # only the fold test reads them again, on projected clouds
+        # Their only references go to _noise_floors, which frees them as it
+        # projects the points.
+        rows = [neighbours, own]
+        neighbours = plain = own = None
+        frame, neighbours, floor, plain, projected = _noise_floors(frame, tree, rows, nominal,
+                                                                   params, prog, workers,
+                                                                   first_nu, reach, wide_rows)
+    fold_set = None
+    if projected and params.fold_k > 0 and known_folds is not None:
+        # The test reads neither k nor σ: another run's answer on the same points.
+        fold_set = _distinct_rows(known_folds, copies, n)
+    elif projected and params.fold_k > 0:
+        # On the unprojected points: the projection pulls a thin plate's two
+        # sheets together, which is what the test looks for. It reads no
+        # detection, so it runs here, and the wider rows it is the last to
+        # read (490 MB at 1M points) are gone before the clustering.
+        fold_set = fold_points(raw, tree, fold_k, tick=prog.tick, workers=workers,
+                               rows=wide_rows)
+    wide_rows = raw = None
     levels = [(k, max(s, params.noise_factor * floor[k])) for k, s in nominal]
     # σ and the flatness threshold are never below the noise floor's angle.
     floor_sigma = params.noise_factor * floor[params.k]
@@ -538,16 +559,6 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     detected = features
     prog.tick()
     features, source = _with_gaps(frame, detected, plain, spacing, params, fill)
-    fold_set = None
-    if projected and params.fold_k > 0 and known_folds is not None:
-        # The test reads neither k nor σ: another run's answer on the same points.
-        fold_set = _distinct_rows(known_folds, copies, n)
-    elif projected and params.fold_k > 0:
-        # On the unprojected points: the projection pulls a thin plate's two
-        # sheets together, which is what the test looks for.
-        fold_set = fold_points(raw, tree, fold_k, tick=prog.tick, workers=workers,
-                               rows=wide_rows)
-    del wide_rows
     if report is not None and fold_set is not None:
         report["folds"] = _input_rows(fold_set, copies)
     folds = None if fold_set is None else fold_set & ~features
