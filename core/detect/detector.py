@@ -50,6 +50,17 @@ from .sheets import cloud_holds_sheets, own_sheet_rows
 from .sigma_sweep import first_pass_flips
 from .tuning import RANGE, Tuning, gather
 
+#: Where each stage of a run ends on the progress bar (the set-up: the kNN,
+#: the exactness test and the first noise floor; the spacing; the noise
+#: remedies; the first pass; the retry at the smallest k; then the
+#: refinement to 1), following their measured shares of the time on
+#: bench/speed.py's clouds, 100k to 1M points: on the points as given the
+#: first pass takes most of it; where the remedies project the points,
+#: they, the first pass and the refinement a third each of what follows
+#: the set-up (docs/results.md, The progress bar on noisy clouds).
+STAGES_AS_GIVEN = (0.22, 0.27, 0.3, 0.92, 0.95)
+STAGES_PROJECTED = (0.22, 0.24, 0.5, 0.73, 0.74)
+
 __all__ = ["detect", "DetectionResult", "Cancelled"]
 
 #: (point, σ) pairs per block of the gap filling's sweep: K neighbours' 3
@@ -409,10 +420,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     # Not a daemon: a process that ends while numba compiles must wait for
     # it, since an interpreter torn down under a running compile can crash.
     threading.Thread(target=kernels.load, name="sharp-features-kernels").start()
-    # The stages' shares of the progress bar follow their measured shares of
-    # the time (bench/speed.py clouds, 100k to 1M points): the set-up (kNN,
-    # spacing, noise floor) about a third, the first pass most of the rest.
-    prog.stage(0.0, 0.22)
+    prog.stage(0.0, STAGES_AS_GIVEN[0])
     p, copies = prog.call(distinct_points, given)
     n = len(p)
     if n < params.k + 1:
@@ -441,13 +449,14 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     # On an exact cloud ties are everywhere, and the tree alone decides
     # their order; elsewhere the cells answer (core/detect/cell_grid.py).
     reach = None if exact else (params.k, _typical_reach(frame, probe, sample))
+    # The noise remedies will project the points (_noise_floors).
+    noisy = not exact and first_nu > np.radians(params.noise_target_deg)
     # The fold test's wider rows (core/detect/folds.py), which the sheets'
     # test reads too (core/detect/sheets.py): on a cloud that will be
     # projected, and on one whose noise sample holds two sheets.
     wide_rows = None
     sheets = False
     if not exact and params.fold_k > 0 and fold_k >= SHEET_RANK and fold_k > params.k:
-        noisy = first_nu > np.radians(params.noise_target_deg)
         if not noisy:
             # Under the target only the sample's wider rows are asked first.
             rows = np.c_[sample, neighbours_of(frame, sample, fold_k, tree, workers=workers,
@@ -466,9 +475,10 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     if sheets:
         own, _ = own_sheet_rows(frame, wide_rows, params.k, plain=neighbours, workers=workers,
                                 tick=prog.tick)
-    prog.stage(0.22, 0.27)
+    stages = STAGES_PROJECTED if noisy else STAGES_AS_GIVEN
+    prog.stage(stages[0], stages[1])
     spacing = local_spacing(frame, neighbours if own is None else own, tick=prog.tick)
-    prog.stage(0.27, 0.3)
+    prog.stage(stages[1], stages[2])
     projected = False
     plain = neighbours
     if exact:
@@ -506,7 +516,7 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
     # which the global method never tests.
     mean_flatness = (params.method == "adaptive" and not projected
                      and floor_sigma <= np.radians(params.flatness_deg))
-    prog.stage(0.3, 0.92 if params.method == "adaptive" else 1.0)
+    prog.stage(stages[2], stages[3] if params.method == "adaptive" else 1.0)
     cache = LevelCache(frame, neighbours, spacing, levels, params, prog, workers, line_budget)
     everyone = np.arange(n)
     low, high = _tuning_range(params, floor_sigma)
@@ -546,14 +556,14 @@ def _detect_at(points, params: Parameters, progress, cancel, workers, tuning: bo
         # of a light-noise cloud's time for 0.001 of the folds' scores
         # (core/detect/flatness.py).
         last = len(levels) - 1
-        prog.stage(0.92, 0.95)
+        prog.stage(stages[3], stages[4])
         if last > 0:
             retry = np.flatnonzero(~first.flat & ~first.is_feature)
             cache.ensure(last, retry)
             small = retry[cache.feature[last, retry]]
             features[small] = True
             accepted[small] = last
-        prog.stage(0.95, 1.0)
+        prog.stage(stages[4], 1.0)
         features, accepted = refine(cache, features, accepted, prog)
     fill = not exact and params.gap_distance > 0
     detected = features
