@@ -206,6 +206,11 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
     def measured(frame, neighbours) -> float:
         return _noise_at_k(frame, neighbours[sample], sample, nominal, params, prog, workers)
 
+    def project(frame, tree, rows, keep: bool):
+        # One round onto the local planes of the rows given.
+        return project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
+                                       workers=workers, neighbours=rows, keep_creases=keep)
+
     def requery(frame):
         # The projected points' tree, nearest neighbours and ν.
         tree = LazyTree(frame, lambda points: prog.call(kd_tree, points))
@@ -229,8 +234,7 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
         # the plain one pulls a thin plate's sheets together, which hides its
         # inside from the clustering and leaves its rims to the fold test.
         use = own if keep and own is not None else neighbours
-        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=use, keep_creases=keep)
+        frame = project(frame, tree, use, keep)
         # Nothing reads these rows again, nor the sheets' rows of the points
         # as given: freed before the projected points' rows are asked for.
         use = neighbours = own = None
@@ -246,8 +250,7 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
         # sheets they pulled together), and those planes would cut the noise
         # into facets that the clustering reads as creases (docs/results.md,
         # A last round that keeps creases, once the plain ones succeed).
-        frame = project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                        workers=workers, neighbours=neighbours, keep_creases=True)
+        frame = project(frame, tree, neighbours, True)
         neighbours = None
         tree, neighbours, nu = requery(frame)
         projected += 1
