@@ -541,3 +541,13 @@ def test_the_crease_keeping_step_gives_the_same_bits_on_either_path():
     slow = crease_keeping_moves(points, start, block, (centre, normal, residual), scale, None)
     assert np.abs(slow - points[start:start + 5000]).max() > 1e-3   # they moved
     assert np.array_equal(fast, slow)
+    # The detector's last round: the weights from a guide (here the points
+    # moved once), the heights that move the given points'.
+    guide = np.ascontiguousarray(points.copy())
+    guide[start:start + 5000] = slow
+    fast = crease_keeping_moves(points, start, block, (centre, normal, residual), scale, compiled,
+                                guide=guide)
+    slow_guided = crease_keeping_moves(points, start, block, (centre, normal, residual), scale,
+                                       None, guide=guide)
+    assert np.array_equal(fast, slow_guided)
+    assert not np.array_equal(slow_guided, slow)                 # the guide's weights differ

@@ -401,13 +401,51 @@ def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
     assert np.isfinite(moved).all() and np.abs(moved[1000:] - box[1000:]).max() < 0.05
 
 
+def test_the_last_crease_keeping_round_moves_the_given_points_onto_their_faces():
+    """After a plain round (the detector's rounds where the noise is
+    heavier), the crease-keeping round weighs the plain-projected points'
+    planes and moves the given points over them: the edge samples end
+    nearer the true surface than when it moves the plain-projected points
+    (which the plain round had cut to a chamfer), and the faces as near."""
+    from scipy.spatial import cKDTree
+
+    from core.detect.noise import project_to_local_planes
+    size = np.array([4.0, 3.0, 1.2])
+    box, _ = shapes.random_box(20000, seed=3)
+    noisy = box + np.random.default_rng(1).normal(scale=0.01, size=box.shape)  # 0.3 spacings
+
+    def off_surface(p):
+        inside = np.all((p >= 0) & (p <= size), axis=1)
+        outside = np.linalg.norm(np.maximum(0.0, np.maximum(-p, p - size)), axis=1)
+        return np.where(inside, np.minimum(p, size - p).min(axis=1), outside)
+
+    plain = project_to_local_planes(noisy, cKDTree(noisy), 16)
+    tree = cKDTree(plain)
+    rows = nearest_neighbours(plain, 20, tree)
+    projected = project_to_local_planes(plain, tree, 16, neighbours=rows, keep_creases=True)
+    given = project_to_local_planes(noisy, tree, 16, neighbours=rows, keep_creases=True,
+                                    guide=plain)
+    # The tree gives the guide's rows where none are handed in: the same points.
+    assert np.array_equal(given, project_to_local_planes(noisy, tree, 16, keep_creases=True,
+                                                         guide=plain))
+    edge = shapes.distance_to_box_edges(box)
+    h = np.median(cKDTree(box).query(box, k=2)[0][:, 1])
+    edges, faces = edge < h, edge > 3 * h
+    cut, before, after = (np.median(off_surface(p)[edges]) / h for p in (plain, projected, given))
+    assert after < 0.8 * before and after < 0.8 * cut, (cut, before, after)  # 0.64, 0.58, 0.43
+    before, after = (np.median(off_surface(p)[faces]) / h for p in (projected, given))
+    assert after < 1.05 * before, (before, after)  # 0.078 both
+
+
 def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch):
     """The paper's two sheets, their edge at 120° to 140°, with noise of a
     fifth of a spacing: the projection's chamfer would read the crease
     flatter than the 150° bound (a twelfth of the edge found); keeping
     creases at the first projection finds most of it. A plain first round
-    followed by one that keeps creases finds less (the plain one has cut
-    the crease already), and plain rounds alone hardly any."""
+    followed by the crease-keeping last round finds most of it too, since
+    that round moves the given points, not the plain round's (which has cut
+    the crease already: 0.376 of it found when the last round moved those),
+    and plain rounds alone hardly any."""
     from core.detect import detector
     points, truth, _ = shapes.planes(spacing=0.02, angle_start=120.0, angle_end=140.0)
     noisy = points + np.random.default_rng(0).normal(scale=0.004, size=points.shape)
@@ -415,27 +453,34 @@ def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch)
     assert found[truth].mean() >= 0.8 and found[~truth].mean() < 0.01  # measured 0.871, 20 points
     monkeypatch.setattr(detector, "CREASE_KEEPING_NOISE", 0.0)
     recall = detect(noisy, Parameters()).is_feature[truth].mean()
-    assert 0.2 < recall < 0.6, recall  # measured 0.376
+    assert 0.6 < recall < 0.8, recall  # measured 0.644
     plain = detector.project_to_local_planes
     monkeypatch.setattr(detector, "project_to_local_planes",
                         lambda *args, keep_creases=False, **kw: plain(*args, **kw))
     assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.000
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_quality_falls_with_the_noise_where_one_plain_round_is_enough(seed):
-    """A random box at 0.5 and 0.6 % of its diagonal of noise along the
-    normals: at 0.5 % one plain projection leaves the noise floor just under
-    the target and σ stays high (MCC 0.288 and 0.285, below 0.298 and
-    0.309 at 0.6 %, where a second round takes the floor further down).
-    A round of the crease-keeping planes after the plain ones takes off the
-    faces what they left: the box scores more at 0.5 % than at 0.6 %
-    (measured 0.364 / 0.304 and 0.350 / 0.292)."""
-    scores = []
-    for percent in (0.5, 0.6):
-        points, truth = box_with_normal_noise(seed, percent)
-        scores.append(precision_recall_mcc(detect(points).is_feature, truth)[2])
-    assert scores[0] >= 0.33 and scores[0] > scores[1] + 0.03, scores
+def test_quality_across_the_seam_between_one_plain_round_and_two():
+    """Random boxes, two draws, at 0.4 to 0.7 % of the diagonal of noise
+    along the normals. At 0.5 % one plain projection brings the noise floor
+    under the target, at 0.6 % two do; then a round of the crease-keeping
+    planes takes off the faces what they left (before it the boxes scored
+    0.288 and 0.285 at 0.5 %, 0.298 and 0.309 at 0.6 %). The quality falls
+    from 0.4 to 0.5 % and from 0.6 to 0.7 %, and across the seam it moves by
+    less than the draws differ: since that round moves the given points
+    (not the plain rounds'), two rounds leave the better planes, so 0.6 %
+    scores a little more than 0.5 % on these draws (measured 0.396, 0.317,
+    0.345 and 0.302 from 0.4 to 0.7 %; over six draws 0.394, 0.327, 0.336
+    and 0.290, the standard deviations 0.014 to 0.027)."""
+    mean = {}
+    for percent in (0.4, 0.5, 0.6, 0.7):
+        scores = []
+        for seed in (1, 2):
+            points, truth = box_with_normal_noise(seed, percent)
+            scores.append(precision_recall_mcc(detect(points).is_feature, truth)[2])
+        mean[percent] = float(np.mean(scores))
+    assert mean[0.4] > mean[0.5] and mean[0.6] > mean[0.7], mean
+    assert mean[0.5] >= 0.30 and abs(mean[0.6] - mean[0.5]) < 0.04, mean
 
 
 def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():

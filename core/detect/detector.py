@@ -206,10 +206,11 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
     def measured(frame, neighbours) -> float:
         return _noise_at_k(frame, neighbours[sample], sample, nominal, params, prog, workers)
 
-    def project(frame, tree, rows, keep: bool):
+    def project(frame, tree, rows, keep: bool, guide=None):
         # One round onto the local planes of the rows given.
         return project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
-                                       workers=workers, neighbours=rows, keep_creases=keep)
+                                       workers=workers, neighbours=rows, keep_creases=keep,
+                                       guide=guide)
 
     def requery(frame):
         # The projected points' tree, nearest neighbours and ν.
@@ -223,6 +224,7 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
         return {k: min(v, floors[k_small]) for k, v in floors.items()}
 
     nu = measured(frame, neighbours) if first_nu is None else first_nu
+    given = frame
     projected = 0
     pulled = False
     while nu > target and projected < DENOISE_ROUNDS:
@@ -250,7 +252,12 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
         # sheets they pulled together), and those planes would cut the noise
         # into facets that the clustering reads as creases (docs/results.md,
         # A last round that keeps creases, once the plain ones succeed).
-        frame = project(frame, tree, neighbours, True)
+        # The planes and their weights are the projected points', but the
+        # points that move are the given ones: the plain rounds cut each
+        # crease to a chamfer, and a given point beside it moves onto the
+        # planes of its own face instead (docs/results.md, The last round
+        # moves the given points).
+        frame = project(given, tree, neighbours, True, guide=frame)
         neighbours = None
         tree, neighbours, nu = requery(frame)
         projected += 1

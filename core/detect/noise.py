@@ -274,7 +274,8 @@ def choose_stride(points: np.ndarray, tree: cKDTree, k: int, min_sine: float,
 def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                             tick=None, workers: int | None = None,
                             neighbours: np.ndarray | None = None,
-                            keep_creases: bool = False) -> np.ndarray:
+                            keep_creases: bool = False,
+                            guide: np.ndarray | None = None) -> np.ndarray:
     """(N, 3) each point moved onto the least-squares plane of its k nearest
     neighbours (itself included): one step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
@@ -299,6 +300,14 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     other face lie far from the point, so it stays on its own face
     (0133: 0.26 spacings off; the faces stay at 0.07). See
     :data:`CREASE_KEEPING_NOISE` for where the detector uses it.
+
+    guide: with keep_creases, (N, 3) the same points after plain rounds of
+    this projection, in the same order; tree and neighbours are then the
+    guide's. The planes are the guide's, each weighed as the guide point
+    sees it, and each of ``points`` moves by the weighted mean of its own
+    heights over them: onto the planes of its own face, where the plain
+    rounds had cut the crease to a chamfer that a round over the guide's own
+    heights would keep (:func:`crease_keeping_moves`).
     """
     out = np.empty_like(points)
     n = len(points)
@@ -307,6 +316,9 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
     compiled = kernels.load(tick)
     points = np.ascontiguousarray(points, dtype=np.float64)
+    guided = keep_creases and guide is not None
+    # The points whose planes are fitted, and whose rows the tree gives.
+    fitted = np.ascontiguousarray(guide, dtype=np.float64) if guided else points
     # The rows the tree gave, kept only for keep_creases' second pass: the
     # plain projection reads each block's rows once.
     asked = {}
@@ -317,7 +329,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                                   axis=1)
         if start in asked:
             return asked[start]
-        _, idx = tree.query(points[start:stop], k=k, workers=1)
+        _, idx = tree.query(fitted[start:stop], k=k, workers=1)
         idx = idx.reshape(stop - start, k)
         if keep_creases:
             asked[start] = idx
@@ -334,7 +346,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         for_each_block(run, range(0, n, step), workers)
 
     if keep_creases:
-        centre, normal, residual = local_planes(points, blocks, compiled)
+        centre, normal, residual = local_planes(fitted, blocks, compiled)
         # The noise's scale; a cloud mostly exact but for a noisy part (its
         # median 0) must still give every point a finite weight on its own
         # plane, which holds the point: residual_own >= height_own² / k.
@@ -343,7 +355,8 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
 
         def weighted(start, stop, idx):
             out[start:stop] = crease_keeping_moves(points, start, idx, (centre, normal, residual),
-                                                   scale, compiled)
+                                                   scale, compiled,
+                                                   guide=fitted if guided else None)
 
         blocks(weighted)
         return out
@@ -362,19 +375,25 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
 
 
 def crease_keeping_moves(points: np.ndarray, start: int, rows: np.ndarray, planes, scale: float,
-                         compiled) -> np.ndarray:
+                         compiled, guide: np.ndarray | None = None) -> np.ndarray:
     """(b, 3) the points start .. start + b of ``points`` (N, 3), each moved
     by the weighted mean of its heights over the planes of the points
     ``rows`` (b, k) indexes: project_to_local_planes' crease-keeping step.
     planes: (centre, normal, residual) of every point (local_planes); a
-    plane weighs exp(-residual / 2 scale - height² / 8 scale). compiled: the
-    kernels, which give the same bits, or None."""
+    plane weighs exp(-residual / 2 scale - height² / 8 scale). guide: (N, 3)
+    the points whose heights set the weights, where they are not ``points``
+    themselves (project_to_local_planes' guide). compiled: the kernels,
+    which give the same bits, or None."""
     centre, normal, residual = planes
     if compiled is not None:
         rows = np.ascontiguousarray(rows, dtype=np.int64)
         height, exponent = np.empty(rows.shape), np.empty(rows.shape)
-        compiled.crease_keeping_heights(points, start, rows, centre, normal, residual, scale,
-                                        height, exponent)
+        compiled.crease_keeping_heights(points if guide is None else guide, start, rows, centre,
+                                        normal, residual, scale, height, exponent)
+        if guide is not None:
+            # The weights are the guide's; the heights that move are the points'.
+            compiled.crease_keeping_heights(points, start, rows, centre, normal, residual, scale,
+                                            height, np.empty(rows.shape))
         moved = np.empty((len(rows), 3))
         # numpy's exp, not the kernel's libm: they differ in the last bit for
         # about a quarter of the values.
@@ -383,7 +402,11 @@ def crease_keeping_moves(points: np.ndarray, start: int, rows: np.ndarray, plane
     own = points[start:start + len(rows)]
     tilt = normal[rows]                                              # (b, k, 3)
     height = np.einsum("bjd,bjd->bj", own[:, None, :] - centre[rows], tilt)
-    log_w = -(residual[rows] / (2.0 * scale)) - height ** 2 / (8.0 * scale)
+    seen = height
+    if guide is not None:
+        seen = np.einsum("bjd,bjd->bj", guide[start:start + len(rows)][:, None, :] - centre[rows],
+                         tilt)
+    log_w = -(residual[rows] / (2.0 * scale)) - seen ** 2 / (8.0 * scale)
     w = np.exp(log_w - log_w.max(axis=1, keepdims=True))
     w /= w.sum(axis=1, keepdims=True)
     return own - np.einsum("bj,bj,bjd->bd", w, height, tilt)
