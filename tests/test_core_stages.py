@@ -365,6 +365,24 @@ def test_the_exactness_decision_from_half_the_sample_is_the_medians(monkeypatch)
     assert read == [everyone // 2 + 1]
 
 
+#: shapes.random_box's default size.
+BOX_SIZE = np.array([4.0, 3.0, 1.2])
+
+
+def _noisy_box():
+    """A random box (20,000 samples) and the same samples moved by Gaussian
+    noise of 0.01 a coordinate, about 0.3 spacings."""
+    box, _ = shapes.random_box(20000, seed=3)
+    return box, box + np.random.default_rng(1).normal(scale=0.01, size=box.shape)
+
+
+def _off_box_surface(p):
+    """(N,) each point's distance to the surface of the box of BOX_SIZE."""
+    inside = np.all((p >= 0) & (p <= BOX_SIZE), axis=1)
+    outside = np.linalg.norm(np.maximum(0.0, np.maximum(-p, p - BOX_SIZE)), axis=1)
+    return np.where(inside, np.minimum(p, BOX_SIZE - p).min(axis=1), outside)
+
+
 def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
     """The plain projection cuts a noisy box's edges to chamfers; keeping
     creases (the detector's first projection at moderate noise) leaves the
@@ -373,15 +391,8 @@ def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
     from scipy.spatial import cKDTree
 
     from core.detect.noise import project_to_local_planes
-    size = np.array([4.0, 3.0, 1.2])
-    box, _ = shapes.random_box(20000, seed=3)
-    noisy = box + np.random.default_rng(1).normal(scale=0.01, size=box.shape)  # 0.3 spacings
-
-    def off_surface(p):
-        inside = np.all((p >= 0) & (p <= size), axis=1)
-        outside = np.linalg.norm(np.maximum(0.0, np.maximum(-p, p - size)), axis=1)
-        return np.where(inside, np.minimum(p, size - p).min(axis=1), outside)
-
+    box, noisy = _noisy_box()
+    off_surface = _off_box_surface
     tree = cKDTree(noisy)
     plain = project_to_local_planes(noisy, tree, 16)
     kept = project_to_local_planes(noisy, tree, 16, keep_creases=True)
@@ -410,15 +421,8 @@ def test_the_last_crease_keeping_round_moves_the_given_points_onto_their_faces()
     from scipy.spatial import cKDTree
 
     from core.detect.noise import project_to_local_planes
-    size = np.array([4.0, 3.0, 1.2])
-    box, _ = shapes.random_box(20000, seed=3)
-    noisy = box + np.random.default_rng(1).normal(scale=0.01, size=box.shape)  # 0.3 spacings
-
-    def off_surface(p):
-        inside = np.all((p >= 0) & (p <= size), axis=1)
-        outside = np.linalg.norm(np.maximum(0.0, np.maximum(-p, p - size)), axis=1)
-        return np.where(inside, np.minimum(p, size - p).min(axis=1), outside)
-
+    box, noisy = _noisy_box()
+    off_surface = _off_box_surface
     plain = project_to_local_planes(noisy, cKDTree(noisy), 16)
     tree = cKDTree(plain)
     rows = nearest_neighbours(plain, 20, tree)
