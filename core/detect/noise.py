@@ -32,7 +32,9 @@ target, at most ``DENOISE_ROUNDS`` times; the first time, where the noise is
 moderate (:data:`CREASE_KEEPING_NOISE`), in a way that keeps creases rather
 than cutting them to chamfers. Where plain rounds brought ν under the target,
 one more round keeps creases: at that noise its planes tell a crease from
-noise, and it takes off the faces most of what the plain rounds left. Where ν
+noise, and it takes off the faces most of what the plain rounds left. It
+weighs the projected points' planes but moves the points as given (its
+``guide``), so that the chamfers the plain rounds cut are not kept. Where ν
 is still above the target, the k neighbours are spread over a wider disc
 (:func:`choose_stride`).
 """
