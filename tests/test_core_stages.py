@@ -392,14 +392,13 @@ def test_the_crease_keeping_projection_keeps_the_edges_on_the_surface():
 
     from core.detect.noise import project_to_local_planes
     box, noisy = _noisy_box()
-    off_surface = _off_box_surface
     tree = cKDTree(noisy)
     plain = project_to_local_planes(noisy, tree, 16)
     kept = project_to_local_planes(noisy, tree, 16, keep_creases=True)
     edge = shapes.distance_to_box_edges(box)
     h = np.median(tree.query(box, k=2)[0][:, 1])
     for where, near in (("edges", edge < h), ("faces", edge > 3 * h)):
-        before, cut, keep = (np.median(off_surface(p)[near]) for p in (noisy, plain, kept))
+        before, cut, keep = (np.median(_off_box_surface(p)[near]) for p in (noisy, plain, kept))
         if where == "edges":
             assert keep < 0.5 * cut and keep < before, (before, cut, keep)  # measured 0.28, 0.64, 0.22 h
         else:
@@ -422,7 +421,6 @@ def test_the_last_crease_keeping_round_moves_the_given_points_onto_their_faces()
 
     from core.detect.noise import project_to_local_planes
     box, noisy = _noisy_box()
-    off_surface = _off_box_surface
     plain = project_to_local_planes(noisy, cKDTree(noisy), 16)
     tree = cKDTree(plain)
     rows = nearest_neighbours(plain, 20, tree)
@@ -435,9 +433,10 @@ def test_the_last_crease_keeping_round_moves_the_given_points_onto_their_faces()
     edge = shapes.distance_to_box_edges(box)
     h = np.median(cKDTree(box).query(box, k=2)[0][:, 1])
     edges, faces = edge < h, edge > 3 * h
-    cut, before, after = (np.median(off_surface(p)[edges]) / h for p in (plain, projected, given))
+    cut, before, after = (np.median(_off_box_surface(p)[edges]) / h
+                          for p in (plain, projected, given))
     assert after < 0.8 * before and after < 0.8 * cut, (cut, before, after)  # 0.64, 0.58, 0.43
-    before, after = (np.median(off_surface(p)[faces]) / h for p in (projected, given))
+    before, after = (np.median(_off_box_surface(p)[faces]) / h for p in (projected, given))
     assert after < 1.05 * before, (before, after)  # 0.078 both
 
 
