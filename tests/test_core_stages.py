@@ -430,6 +430,9 @@ def test_the_last_crease_keeping_round_moves_the_given_points_onto_their_faces()
     # The tree gives the guide's rows where none are handed in: the same points.
     assert np.array_equal(given, project_to_local_planes(noisy, tree, 16, keep_creases=True,
                                                          guide=plain))
+    # A plain round has no weights for a guide to set: refused, not ignored.
+    with pytest.raises(ValueError, match="keep_creases"):
+        project_to_local_planes(noisy, tree, 16, neighbours=rows, guide=plain)
     edge = shapes.distance_to_box_edges(box)
     h = np.median(cKDTree(box).query(box, k=2)[0][:, 1])
     edges, faces = edge < h, edge > 3 * h
@@ -459,7 +462,7 @@ def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch)
     assert 0.6 < recall < 0.8, recall  # measured 0.644
     plain = detector.project_to_local_planes
     monkeypatch.setattr(detector, "project_to_local_planes",
-                        lambda *args, keep_creases=False, **kw: plain(*args, **kw))
+                        lambda *args, keep_creases=False, guide=None, **kw: plain(*args, **kw))
     assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.000
 
 

@@ -303,7 +303,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     (0133: 0.26 spacings off; the faces stay at 0.07). See
     :data:`CREASE_KEEPING_NOISE` for where the detector uses it.
 
-    guide: with keep_creases, (N, 3) the same points after plain rounds of
+    guide: only with keep_creases, (N, 3) the same points after plain rounds of
     this projection, in the same order; tree and neighbours are then the
     guide's. The planes are the guide's, each weighed as the guide point
     sees it, and each of ``points`` moves by the weighted mean of its own
@@ -318,7 +318,10 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     step = 16384  # short enough a block that ticks between blocks keep the 0.2 s cancel promise
     compiled = kernels.load(tick)
     points = np.ascontiguousarray(points, dtype=np.float64)
-    guided = keep_creases and guide is not None
+    guided = guide is not None
+    if guided and (not keep_creases or np.shape(guide) != np.shape(points)):
+        # A plain round has no weights for a guide to set: it would be ignored.
+        raise ValueError("guide needs keep_creases and the points' shape")
     # The points whose planes are fitted, and whose rows the tree gives.
     fitted = np.ascontiguousarray(guide, dtype=np.float64) if guided else points
     # The rows the tree gave, kept only for keep_creases' second pass: the
