@@ -551,3 +551,26 @@ def test_the_crease_keeping_step_gives_the_same_bits_on_either_path():
                                        None, guide=guide)
     assert np.array_equal(fast, slow_guided)
     assert not np.array_equal(slow_guided, slow)                 # the guide's weights differ
+
+
+def test_the_normals_filter_agrees_on_either_path():
+    """noise.filtered_normals, compiled and in numpy, from the same planes:
+    the same operations in the same order, but libm's acos and exp in the
+    kernel, so within rounding (measured 3e-14); and the filter did act."""
+    from core.detect.noise import filtered_normals, local_planes, noise_sample
+    compiled = kernels.load()
+    points = _noisy_hole(noise=0.8)
+    n = len(points)
+    rows = np.concatenate([np.arange(n)[:, None], nearest_neighbours(points, 15)], axis=1)
+
+    def blocks(work):
+        for start in range(0, n, 5000):
+            work(start, min(start + 5000, n), rows[start:start + 5000])
+
+    _, normal, _ = local_planes(points, blocks, compiled)
+    fast = filtered_normals(normal, blocks, rows[noise_sample(n)], compiled)
+    slow = filtered_normals(normal, blocks, rows[noise_sample(n)], None)
+    assert np.abs(fast - slow).max() < 1e-12
+    assert np.allclose(np.linalg.norm(slow, axis=1), 1.0)
+    assert np.median(np.abs(np.abs((fast * normal).sum(axis=1)) - 1.0)) > 1e-4   # they turned
+

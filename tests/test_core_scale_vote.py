@@ -93,15 +93,16 @@ def _runs(points):
 
 
 def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
-    """At 0.8 % noise the vote's MCC is above the single run's: on a random
-    box 0.286 against 0.244 (seed 1; seeds 0 and 2: 0.213 / 0.201, 0.258 /
-    0.236), on the cube with a hole 0.604 against 0.602 (seed 2: 0.620 /
-    0.603). The cube's single run gained most from the crease-keeping round
-    after the plain ones (0.591 before it, the vote 0.643), and its larger
-    runs lost (k = 28: 0.633 → 0.572), so there the vote only holds its
-    own. At 0.4 % the vote is below on the cube (0.829 and 0.814), though
-    the development corpus's clouds gain on average (quick corpus, fold A
-    0.509 → 0.533, B 0.478 → 0.489)."""
+    """At 0.8 % noise the vote's MCC is above the single run's on a random
+    box: 0.301 against 0.282 (seed 1; seeds 0 and 2: 0.290 / 0.263, 0.304 /
+    0.277), and on the cube with a hole it holds its own, 0.653 against
+    0.653 (seed 2: 0.642 / 0.656). Before the projections filtered their
+    planes' normals (noise.filtered_normals) the single runs scored less,
+    0.244 on the box and 0.602 on the cube, and the vote 0.286 and 0.604:
+    the filter gains the single run most of what the vote gained it. At
+    0.4 % the vote is below on the cube (0.829 and 0.814 before the
+    filter), though the development corpus's clouds gain on average
+    (the README, The `scales` 3 option)."""
     points, truth = noisy_hole
     single = precision_recall_mcc(detect(points).is_feature, truth)[2]
     vote = precision_recall_mcc(voted[0].is_feature, truth)[2]
@@ -109,7 +110,7 @@ def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, vote
     points, truth = box_with_normal_noise(1, 0.8)
     single = precision_recall_mcc(detect(points).is_feature, truth)[2]
     vote = precision_recall_mcc(detect(points, Parameters(scales=3)).is_feature, truth)[2]
-    assert vote > single + 0.03, (vote, single)
+    assert vote > single + 0.015, (vote, single)
 
 
 def test_live_tuning_of_the_vote_moves_the_smallest_runs_sigma():

@@ -109,8 +109,15 @@ def test_a_cloud_without_thin_parts_is_detected_as_before(monkeypatch):
 def test_after_plain_rounds_the_rows_are_plain(monkeypatch):
     """Under 0.9 spacings of noise the plain projection pulls the plate's
     sheets together (the fold test then finds its rims): no row keeps a
-    sheet, and the flags are those without the sheets' test."""
+    sheet. The sheets' test acts there only by keeping the plain rounds'
+    normals unfiltered (core/detect/noise.py): without the test, and with
+    those rounds unfiltered, the flags are the same."""
+    from core.detect import detector
     (plate, _, _), _, _ = noisy_sheets(0.9)
     got = detect(plate).is_feature
     monkeypatch.setattr(sheets, "MAX_SPLIT", 0.0)
+    project = detector.project_to_local_planes
+    monkeypatch.setattr(detector, "project_to_local_planes",
+                        lambda *a, keep_creases=False, filter_normals=True, **kw: project(
+                            *a, keep_creases=keep_creases, filter_normals=keep_creases, **kw))
     assert np.array_equal(got, detect(plate).is_feature)

@@ -15,7 +15,7 @@ from core.detect.neighbourhoods import nearest_neighbours
 from core.detect.noise import EXACT_LINE_DEG
 from core.evaluation import shapes
 from core.evaluation.metrics import precision_recall_mcc
-from testdata import REPO, box_with_normal_noise, noisy_sheets, random_line_sets, scipy_clusters
+from testdata import REPO, bench_corpus, box_with_normal_noise, noisy_sheets, random_line_sets, scipy_clusters
 
 
 def _lines_at(points, index, k, min_sine=0.17):
@@ -466,18 +466,60 @@ def test_a_shallow_crease_under_light_noise_survives_the_projection(monkeypatch)
     assert detect(noisy, Parameters()).is_feature[truth].mean() < 0.2  # measured 0.000
 
 
+def test_the_normals_filter_takes_the_noise_off_the_faces():
+    """noise.filtered_normals on a random box with noise along the normals
+    at 0.2, 0.4 and 0.8 % of the diagonal: on the faces (three spacings
+    from an edge) the planes' normals lie at less than half their angle to
+    the true normal once filtered (measured 4.0° → 1.7°, 8.6° → 3.6°,
+    19.9° → 8.8°), and at the edges the filter does not pull them further
+    towards the bisector (the angle to the nearer face 33.5° → 31.4°,
+    33.0° → 27.0°, 30.9° → 32.5°)."""
+    from core.detect import kernels
+    from core.detect.noise import filtered_normals, local_planes, noise_sample
+    corpus = bench_corpus()
+    size = (4.0, 3.0, 1.2)
+    clean, _ = shapes.random_box(20000, size, seed=1)
+    true = corpus._box_normals(clean, size)
+    to_faces = np.sort(np.minimum(clean, np.asarray(size) - clean), axis=1)
+    nearer = np.argsort(np.minimum(clean, np.asarray(size) - clean), axis=1)[:, :2]
+    face = to_faces[:, 1] > 0.09
+    edge = (to_faces[:, 1] < 0.015) & (to_faces[:, 2] > 0.09)
+
+    def degrees(a, b):
+        return np.degrees(np.arccos(np.minimum(np.abs((a * b).sum(axis=1)), 1.0)))
+
+    for percent in (0.2, 0.4, 0.8):
+        points = corpus.along_normals(clean, true, percent, np.random.default_rng(5))
+        n = len(points)
+        rows = np.concatenate([np.arange(n)[:, None], nearest_neighbours(points, 15)], axis=1)
+
+        def blocks(work, rows=rows, n=n):
+            work(0, n, rows)
+
+        _, planes, _ = local_planes(points, blocks, kernels.load())
+        filtered = filtered_normals(planes, blocks, rows[noise_sample(n)], kernels.load())
+        before, after = (np.median(degrees(v[face], true[face])) for v in (planes, filtered))
+        assert after < 0.5 * before, (percent, before, after)
+
+        def to_nearer(v):
+            axes = np.eye(3)
+            return np.minimum(degrees(v[edge], axes[nearer[edge, 0]]),
+                              degrees(v[edge], axes[nearer[edge, 1]]))
+        before, after = (np.median(to_nearer(v)) for v in (planes, filtered))
+        assert after < before + 3.0, (percent, before, after)
+
+
 def test_quality_across_the_seam_between_one_plain_round_and_two():
     """Random boxes, two draws, at 0.4 to 0.7 % of the diagonal of noise
-    along the normals. At 0.5 % one plain projection brings the noise floor
-    under the target, at 0.6 % two do; then a round of the crease-keeping
-    planes takes off the faces what they left (before it the boxes scored
-    0.288 and 0.285 at 0.5 %, 0.298 and 0.309 at 0.6 %). The quality falls
-    from 0.4 to 0.5 % and from 0.6 to 0.7 %, and across the seam it moves by
-    less than the draws differ: since that round moves the given points
-    (not the plain rounds'), two rounds leave the better planes, so 0.6 %
-    scores a little more than 0.5 % on these draws (measured 0.396, 0.317,
-    0.345 and 0.302 from 0.4 to 0.7 %; over six draws 0.394, 0.327, 0.336
-    and 0.290, the standard deviations 0.014 to 0.027)."""
+    along the normals. Up to 0.6 % one plain projection (its normals
+    filtered) brings the noise floor under the target, at 0.7 % two do;
+    then a round of the crease-keeping planes takes off the faces what they
+    left. The quality falls from 0.4 to 0.6 %, and across the seam it moves
+    by less than the draws differ (measured 0.395, 0.373, 0.313 and 0.316
+    from 0.4 to 0.7 %, the draws 0.008 to 0.052 apart; over six draws
+    0.396, 0.352, 0.298 and 0.305, the standard deviations 0.021 to 0.029).
+    Before the normals were filtered the seam lay between 0.5 and 0.6 %,
+    and six draws rose across it by 0.009 (0.327 to 0.336)."""
     mean = {}
     for percent in (0.4, 0.5, 0.6, 0.7):
         scores = []
@@ -485,8 +527,8 @@ def test_quality_across_the_seam_between_one_plain_round_and_two():
             points, truth = box_with_normal_noise(seed, percent)
             scores.append(precision_recall_mcc(detect(points).is_feature, truth)[2])
         mean[percent] = float(np.mean(scores))
-    assert mean[0.4] > mean[0.5] and mean[0.6] > mean[0.7], mean
-    assert mean[0.5] >= 0.30 and abs(mean[0.6] - mean[0.5]) < 0.04, mean
+    assert mean[0.4] > mean[0.5] > mean[0.6], mean
+    assert mean[0.6] >= 0.28 and abs(mean[0.7] - mean[0.6]) < 0.02 and mean[0.7] < mean[0.5], mean
 
 
 def test_projection_onto_local_planes_is_the_same_from_the_known_neighbours():

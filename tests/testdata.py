@@ -91,21 +91,27 @@ def noisy_sheets(noise_spacings: float, seed: int = 1):
     return noisy, (a, b, 2 * h), h
 
 
+def bench_corpus():
+    """The development corpus's module, bench/corpus.py (its noise model and
+    the boxes' true normals)."""
+    import sys
+    bench = os.path.join(REPO, "bench")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    import corpus
+    return corpus
+
+
 def box_with_normal_noise(seed: int, percent: float, size=(4.0, 3.0, 1.2), n: int = 20000):
     """A random box of the development corpus's kind (shapes.random_box) and
     its truth, each sample moved along its face's normal by Gaussian noise
     of σ = ``percent`` % of the diagonal: the benchmark's noise model, by the
     corpus's own functions (bench/corpus.py), a generator of its own per
     (seed, percent)."""
-    import sys
-
     import numpy as np
 
     from core.evaluation import shapes
-    bench = os.path.join(REPO, "bench")
-    if bench not in sys.path:
-        sys.path.insert(0, bench)
-    import corpus
+    corpus = bench_corpus()
     points, truth = shapes.random_box(n, size, seed=seed)
     rng = np.random.default_rng([seed, int(round(percent * 1000))])
     return corpus.along_normals(points, corpus._box_normals(points, size), percent, rng), truth

@@ -210,7 +210,7 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
         # One round onto the local planes of the rows given.
         return project_to_local_planes(frame, tree, params.denoise_k, tick=prog.tick,
                                        workers=workers, neighbours=rows, keep_creases=keep,
-                                       guide=guide)
+                                       guide=guide, filter_normals=keep or one_sheet)
 
     def requery(frame):
         # The projected points' tree, nearest neighbours and ν.
@@ -225,6 +225,12 @@ def _noise_floors(frame, tree, rows: list, nominal, params: Parameters, prog: Pr
 
     nu = measured(frame, neighbours) if first_nu is None else first_nu
     given = frame
+    # The plain rounds filter the planes' normals only on one sheet: on a
+    # thin plate they would flatten the pulled-together sheets' flattest
+    # quarter before the rest (core/detect/noise.py). The sheets test read
+    # the wider rows; without them (the fold test off) nothing says the
+    # cloud is one sheet.
+    one_sheet = own is None and wide is not None
     projected = 0
     pulled = False
     while nu > target and projected < DENOISE_ROUNDS:

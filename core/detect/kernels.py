@@ -276,10 +276,10 @@ def _try_each(k) -> None:
     k.deviation_levels(points, centres, nbr, 3, np.array([3], dtype=np.int64), 0.17,
                        np.empty((1, 1)))
     k.repeated_share(points, centres, nbr, 3, 0.17, 0.99, np.empty(1))
-    k.project_to_planes(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)))
     k.plane_fits(points, np.array([[0, 1, 2, 3]], dtype=np.int64), np.empty((1, 3)),
                  np.empty((1, 3)), np.empty(1))
     row = np.array([[0, 1, 2, 3]], dtype=np.int64)
+    k.filter_normals(points, 0, row, 1.0, np.empty((1, 3)))
     k.crease_keeping_heights(points, 0, row, points, points, np.ones(4), 1.0, np.empty((1, 4)),
                              np.empty((1, 4)))
     k.crease_keeping_moves(points, 0, row, points, np.zeros((1, 4)), np.ones((1, 4)),

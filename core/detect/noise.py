@@ -37,6 +37,27 @@ weighs the projected points' planes but moves the points as given (its
 ``guide``), so that the chamfers the plain rounds cut are not kept. Where ν
 is still above the target, the k neighbours are spread over a wider disc
 (:func:`choose_stride`).
+
+Every round, plain or crease-keeping, first filters the planes' normals by
+their neighbours' (:func:`filtered_normals`: a bilateral filter on the
+sphere, the range weighed by the angle between two normals). The noise
+tilts a plane about as much as its neighbours' the other way, and the
+filter averages that out; a plane across a crease turns too far from the
+planes of either face to be pulled by them, so the creases stay. A plain
+round then moves each point onto the plane through its neighbourhood's
+centroid along the filtered normal, and a crease-keeping round weighs and
+moves by the filtered planes (docs/results.md, Normals filtered before
+each projection).
+
+The plain rounds of a cloud whose noise sample holds two sheets anywhere
+(core/detect/sheets.py: a thin plate) are not filtered, nor those of a
+cloud the sheets test did not read (the fold test off). Those rounds pull
+the two sheets together, and filtered they flatten the merged sheet's
+flattest quarter before the rest: ν falls under the target while the faces
+are still in facets, the neighbourhoods are not widened, and the
+clustering reads the facets as creases (a plate two spacings thick under
+0.9 spacings of noise: 0.987 of the detections on its rims unfiltered,
+0.581 filtered).
 """
 
 from __future__ import annotations
@@ -71,6 +92,22 @@ DENOISE_ROUNDS = 3
 #: target the fold scores are within 0.002 (docs/results.md, A
 #: crease-keeping first projection).
 CREASE_KEEPING_NOISE = 2.0
+
+#: Passes of the normals' filter before a projection (filtered_normals): a
+#: second pass lets a plane be pulled by planes two neighbourhoods off, which
+#: a noisy one needs when its nearest are noisy too. One pass scores fold A
+#: 0.526 and fold B 0.490 on the quick corpus, two 0.531 and 0.490
+#: (docs/results.md, Normals filtered before each projection).
+NORMAL_FILTER_PASSES = 2
+
+#: The filter's range width, in multiples of the median angle between the
+#: planes' normals and their neighbours' over the noise sample: about the
+#: noise's own spread, so that a plane turned by noise is pulled back and one
+#: across a crease, turned by half the crease angle, is not. Fold A chooses
+#: 1.5 of 1.0, 1.5 and 2.0 (0.529, 0.531, 0.528), fold B 2.0 (0.488, 0.490,
+#: 0.493); each choice gains on the other fold (docs/results.md, Normals
+#: filtered before each projection).
+NORMAL_FILTER_WIDTH = 1.5
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
 SAMPLE_POINTS = 4000
@@ -277,9 +314,12 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                             tick=None, workers: int | None = None,
                             neighbours: np.ndarray | None = None,
                             keep_creases: bool = False,
-                            guide: np.ndarray | None = None) -> np.ndarray:
-    """(N, 3) each point moved onto the least-squares plane of its k nearest
-    neighbours (itself included): one step of denoising along the surface
+                            guide: np.ndarray | None = None,
+                            filter_normals: bool = True) -> np.ndarray:
+    """(N, 3) each point moved onto the plane of its k nearest neighbours
+    (itself included): the plane through their centroid, along the normal
+    of their least-squares plane filtered by the neighbours' normals
+    (:func:`filtered_normals`). One step of denoising along the surface
     normal, which leaves the points' spread along the surface as it was.
 
     Used only where the noise floor is above the target, where the
@@ -310,6 +350,12 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     heights over them: onto the planes of its own face, where the plain
     rounds had cut the crease to a chamfer that a round over the guide's own
     heights would keep (:func:`crease_keeping_moves`).
+
+    filter_normals: the planes' normals are filtered first
+    (:func:`filtered_normals`); their centroids and residuals stay the
+    least-squares planes'. Off, a plain round moves each point onto its own
+    least-squares plane. The detector turns it off for the plain rounds of
+    a cloud that holds two sheets (see the module's docstring).
     """
     out = np.empty_like(points)
     n = len(points)
@@ -324,8 +370,8 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         raise ValueError("guide needs keep_creases and the points' shape")
     # The points whose planes are fitted, and whose rows the tree gives.
     fitted = np.ascontiguousarray(guide, dtype=np.float64) if guided else points
-    # The rows the tree gave, kept only for keep_creases' second pass: the
-    # plain projection reads each block's rows once.
+    # The rows the tree gave, kept for the later passes over the blocks (the
+    # fits, the filter's passes and the moves read them all).
     asked = {}
 
     def rows(start, stop):
@@ -336,9 +382,16 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
             return asked[start]
         _, idx = tree.query(fitted[start:stop], k=k, workers=1)
         idx = idx.reshape(stop - start, k)
-        if keep_creases:
-            asked[start] = idx
+        asked[start] = idx
         return idx
+
+    def sample_rows():
+        # The noise sample's rows, for the filter's width.
+        sample = noise_sample(n)
+        if known:
+            return np.concatenate([sample[:, None], neighbours[sample, :k - 1]], axis=1)
+        _, idx = tree.query(fitted[sample], k=k, workers=workers if workers else 1)
+        return idx.reshape(len(sample), k)
 
     def blocks(work):
         # A block a thread, its query on one core: the fit's numpy passes
@@ -350,8 +403,10 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
             work(start, stop, rows(start, stop))
         for_each_block(run, range(0, n, step), workers)
 
+    centre, normal, residual = local_planes(fitted, blocks, compiled)
+    if filter_normals:
+        normal = filtered_normals(normal, blocks, sample_rows(), compiled)
     if keep_creases:
-        centre, normal, residual = local_planes(fitted, blocks, compiled)
         # The noise's scale; a cloud mostly exact but for a noisy part (its
         # median 0) must still give every point a finite weight on its own
         # plane, which holds the point: residual_own >= height_own² / k.
@@ -366,17 +421,56 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         blocks(weighted)
         return out
 
-    def own(start, stop, idx):
-        if compiled is not None:
-            compiled.project_to_planes(points, np.ascontiguousarray(idx, dtype=np.int64),
-                                       out[start:stop])
-            return
-        centre, normal, _ = _planes_of(points[idx])
-        p = points[start:stop]
-        out[start:stop] = p - np.einsum("bd,bd->b", p - centre, normal)[:, None] * normal
+    height = np.einsum("bd,bd->b", points - centre, normal)
+    return points - height[:, None] * normal
 
-    blocks(own)
-    return out
+
+def filtered_normals(normal: np.ndarray, blocks, sample_rows: np.ndarray,
+                     compiled) -> np.ndarray:
+    """(N, 3) unit normals, the planes' normals ``normal`` (N, 3, either
+    sign) after NORMAL_FILTER_PASSES passes of a bilateral filter on the
+    sphere: each becomes the unit mean of its neighbourhood's normals (its
+    own among them), each turned to its side and weighed exp(-θ² / 2w²) by
+    its angle θ to it. w is NORMAL_FILTER_WIDTH times the median, over the
+    noise sample, of each sample point's median angle to its neighbours'
+    normals (sample_rows (M, k), each point first), in radians.
+
+    blocks(work): as in project_to_local_planes (rows (b, k), the point
+    first). compiled: the kernels, or None; the two paths agree within
+    rounding. Where the normals agree exactly (w = 0: a plane sampled
+    without noise) they are given back as they are. On the bilateral
+    filter of normals: Jones et al. 2004, Zheng et al. 2011; here the
+    filtered normals only set the planes that the points move onto.
+    """
+    own = np.abs(np.einsum("md,mkd->mk", normal[sample_rows[:, 0]], normal[sample_rows[:, 1:]]))
+    spread = np.median(np.arccos(np.minimum(own, 1.0)), axis=1) if own.size else np.zeros(0)
+    width = NORMAL_FILTER_WIDTH * float(np.median(spread)) if spread.size else 0.0
+    if not width > 0.0:
+        return normal
+    inv_two_width2 = 1.0 / (2.0 * width * width)
+    for _ in range(NORMAL_FILTER_PASSES):
+        before, after = np.ascontiguousarray(normal), np.empty_like(normal)
+
+        def one_pass(start, stop, idx, before=before, after=after):
+            if compiled is not None:
+                compiled.filter_normals(before, start, np.ascontiguousarray(idx, dtype=np.int64),
+                                        inv_two_width2, after[start:stop])
+                return
+            near = before[idx]                                          # (b, k, 3)
+            own = before[start:stop]
+            c = (own[:, None, 0] * near[:, :, 0] + own[:, None, 1] * near[:, :, 1]) \
+                + own[:, None, 2] * near[:, :, 2]
+            theta = np.arccos(np.minimum(np.abs(c), 1.0))
+            w = np.where(c < 0.0, -1.0, 1.0) * np.exp(-(theta * theta) * inv_two_width2)
+            total = np.zeros((len(idx), 3))
+            for j in range(idx.shape[1]):                 # the kernel's order of the sum
+                total += w[:, j, None] * near[:, j]
+            length = np.sqrt((total[:, 0] ** 2 + total[:, 1] ** 2) + total[:, 2] ** 2)
+            after[start:stop] = total / length[:, None]
+
+        blocks(one_pass)
+        normal = after
+    return normal
 
 
 def crease_keeping_moves(points: np.ndarray, start: int, rows: np.ndarray, planes, scale: float,

@@ -724,24 +724,6 @@ def _least_axis(scatter, vectors):
 
 
 @njit
-def project_to_planes(points, neighbourhoods, out):
-    """out[b] = points[neighbourhoods[b, 0]] moved onto the least-squares
-    plane of the points ``neighbourhoods[b]`` (noise.project_to_local_planes,
-    whose numpy path it replaces; the normal from Jacobi rotations, so the
-    same within rounding): the plane through their centroid, normal to their
-    scatter's least principal direction."""
-    scatter, vectors = np.empty((3, 3)), np.empty((3, 3))
-    for b in range(neighbourhoods.shape[0]):
-        cx, cy, cz, nx, ny, nz = _least_squares_plane(points, neighbourhoods[b], scatter, vectors)
-        p = neighbourhoods[b, 0]
-        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
-        h = (px - cx) * nx + (py - cy) * ny + (pz - cz) * nz
-        out[b, 0] = px - h * nx
-        out[b, 1] = py - h * ny
-        out[b, 2] = pz - h * nz
-
-
-@njit
 def plane_fits(points, neighbourhoods, centre, normal, residual):
     """For each row b of ``neighbourhoods``, the least-squares plane of the
     points it indexes (noise.local_planes, whose numpy path it replaces;
@@ -760,6 +742,38 @@ def plane_fits(points, neighbourhoods, centre, normal, residual):
         centre[b, 0], centre[b, 1], centre[b, 2] = cx, cy, cz
         normal[b, 0], normal[b, 1], normal[b, 2] = nx, ny, nz
         residual[b] = total / m
+
+
+@njit
+def filter_normals(normal, start, rows, inv_two_width2, out):
+    """One pass of noise.filtered_normals, whose numpy path it replaces (the
+    same operations in the same order, but libm's acos and exp: the two
+    paths agree within rounding, not to the bit), for the points start ..
+    start + len(rows): out[i] the unit mean of the normals of the points
+    rows[i], each turned to the side of the point's own and weighed
+    exp(-θ² · inv_two_width2) by its angle θ to it."""
+    b, k = rows.shape
+    for i in range(b):
+        p = start + i
+        px, py, pz = normal[p, 0], normal[p, 1], normal[p, 2]
+        sx, sy, sz = 0.0, 0.0, 0.0
+        for j in range(k):
+            q = rows[i, j]
+            qx, qy, qz = normal[q, 0], normal[q, 1], normal[q, 2]
+            c = (px * qx + py * qy) + pz * qz
+            s = 1.0
+            if c < 0.0:
+                s = -1.0
+                c = -c
+            if c > 1.0:
+                c = 1.0
+            theta = np.arccos(c)
+            w = s * np.exp(-(theta * theta) * inv_two_width2)
+            sx += w * qx
+            sy += w * qy
+            sz += w * qz
+        length = np.sqrt((sx * sx + sy * sy) + sz * sz)
+        out[i, 0], out[i, 1], out[i, 2] = sx / length, sy / length, sz / length
 
 
 @njit
