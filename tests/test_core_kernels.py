@@ -555,8 +555,8 @@ def test_the_crease_keeping_step_gives_the_same_bits_on_either_path():
 
 def test_the_normals_filter_agrees_on_either_path():
     """noise.filtered_normals, compiled and in numpy, from the same planes:
-    the same operations in the same order, but libm's acos and exp in the
-    kernel, so within rounding (measured 3e-14); and the filter did act."""
+    the same operations in the same order, but libm's exp in the kernel,
+    so within rounding (measured 3e-14); and the filter did act."""
     from core.detect.noise import filtered_normals, local_planes, noise_sample
     compiled = kernels.load()
     points = _noisy_hole(noise=0.8)

@@ -94,12 +94,12 @@ def _runs(points):
 
 def test_the_vote_finds_the_noisy_features_better_than_one_size(noisy_hole, voted):
     """At 0.8 % noise the vote's MCC is above the single run's on a random
-    box: 0.301 against 0.282 (seed 1; seeds 0 and 2: 0.290 / 0.263, 0.304 /
-    0.277), and on the cube with a hole it holds its own, 0.653 against
-    0.653 (seed 2: 0.642 / 0.656). Before the projections filtered their
+    box: 0.323 against 0.289 (seed 1; seeds 0 and 2: 0.283 / 0.266, 0.301 /
+    0.289), and on the cube with a hole it holds its own, 0.662 against
+    0.652 (seed 2: 0.640 / 0.652). Before the projections filtered their
     planes' normals (noise.filtered_normals) the single runs scored less,
     0.244 on the box and 0.602 on the cube, and the vote 0.286 and 0.604:
-    the filter gains the single run most of what the vote gained it. At
+    the filter gains the single run more than the vote gained it. At
     0.4 % the vote is below on the cube (0.829 and 0.814 before the
     filter), though the development corpus's clouds gain on average
     (the README, The `scales` 3 option)."""

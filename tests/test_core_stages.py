@@ -471,9 +471,9 @@ def test_the_normals_filter_takes_the_noise_off_the_faces():
     at 0.2, 0.4 and 0.8 % of the diagonal: on the faces (three spacings
     from an edge) the planes' normals lie at less than half their angle to
     the true normal once filtered (measured 4.0° → 1.7°, 8.6° → 3.6°,
-    19.9° → 8.8°), and at the edges the filter does not pull them further
+    19.9° → 8.7°), and at the edges the filter does not pull them further
     towards the bisector (the angle to the nearer face 33.5° → 31.4°,
-    33.0° → 27.0°, 30.9° → 32.5°)."""
+    33.0° → 26.9°, 30.9° → 32.6°)."""
     from core.detect import kernels
     from core.detect.noise import filtered_normals, local_planes, noise_sample
     corpus = bench_corpus()
@@ -515,9 +515,9 @@ def test_quality_across_the_seam_between_one_plain_round_and_two():
     filtered) brings the noise floor under the target, at 0.7 % two do;
     then a round of the crease-keeping planes takes off the faces what they
     left. The quality falls from 0.4 to 0.6 %, and across the seam it moves
-    by less than the draws differ (measured 0.395, 0.373, 0.313 and 0.316
-    from 0.4 to 0.7 %, the draws 0.008 to 0.052 apart; over six draws
-    0.396, 0.352, 0.298 and 0.305, the standard deviations 0.021 to 0.029).
+    by less than the draws differ (measured 0.392, 0.375, 0.314 and 0.320
+    from 0.4 to 0.7 %, the draws 0.017 to 0.038 apart; over six draws
+    0.394, 0.346, 0.298 and 0.305, the standard deviations 0.021 to 0.035).
     Before the normals were filtered the seam lay between 0.5 and 0.6 %,
     and six draws rose across it by 0.009 (0.327 to 0.336)."""
     mean = {}

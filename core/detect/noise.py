@@ -95,18 +95,21 @@ CREASE_KEEPING_NOISE = 2.0
 
 #: Passes of the normals' filter before a projection (filtered_normals): a
 #: second pass lets a plane be pulled by planes two neighbourhoods off, which
-#: a noisy one needs when its nearest are noisy too. One pass scores fold A
-#: 0.526 and fold B 0.490 on the quick corpus, two 0.531 and 0.490
-#: (docs/results.md, Normals filtered before each projection).
+#: a noisy one needs when its nearest are noisy too. One pass scored fold A
+#: 0.526 and fold B 0.490 on the quick corpus, two 0.531 and 0.490 (with
+#: every round filtered and the Gaussian in the angle; docs/results.md,
+#: Normals filtered before each projection).
 NORMAL_FILTER_PASSES = 2
 
 #: The filter's range width, in multiples of the median angle between the
 #: planes' normals and their neighbours' over the noise sample: about the
 #: noise's own spread, so that a plane turned by noise is pulled back and one
 #: across a crease, turned by half the crease angle, is not. Fold A chooses
-#: 1.5 of 1.0, 1.5 and 2.0 (0.529, 0.531, 0.528), fold B 2.0 (0.488, 0.490,
-#: 0.493); each choice gains on the other fold (docs/results.md, Normals
-#: filtered before each projection).
+#: 1.5 of 1.0, 1.5 and 2.0 (0.529, 0.531, 0.528), fold B 2.0 (0.488, 0.488,
+#: 0.491), with the Gaussian in the angle; each choice gains on the other
+#: fold. The von Mises-Fisher kernel that replaced the Gaussian gives 0.531
+#: and 0.489 at 1.5 (docs/results.md, Normals filtered before each
+#: projection).
 NORMAL_FILTER_WIDTH = 1.5
 
 #: Points sampled for the estimate; enough for a stable quantile, cheap at any N.
@@ -430,10 +433,12 @@ def filtered_normals(normal: np.ndarray, blocks, sample_rows: np.ndarray,
     """(N, 3) unit normals, the planes' normals ``normal`` (N, 3, either
     sign) after NORMAL_FILTER_PASSES passes of a bilateral filter on the
     sphere: each becomes the unit mean of its neighbourhood's normals (its
-    own among them), each turned to its side and weighed exp(-θ² / 2w²) by
-    its angle θ to it. w is NORMAL_FILTER_WIDTH times the median, over the
-    noise sample, of each sample point's median angle to its neighbours'
-    normals (sample_rows (M, k), each point first), in radians.
+    own among them), each turned to its side and weighed by its angle θ to
+    it with the von Mises-Fisher kernel exp((cos θ - 1) / w²), which is
+    exp(-θ² / 2w²) for small θ and needs no arccos (a third of the pass's
+    time). w is NORMAL_FILTER_WIDTH times the median, over the noise
+    sample, of each sample point's median angle to its neighbours' normals
+    (sample_rows (M, k), each point first), in radians.
 
     blocks(work): as in project_to_local_planes (rows (b, k), the point
     first). compiled: the kernels, or None; the two paths agree within
@@ -447,21 +452,20 @@ def filtered_normals(normal: np.ndarray, blocks, sample_rows: np.ndarray,
     width = NORMAL_FILTER_WIDTH * float(np.median(spread)) if spread.size else 0.0
     if not width > 0.0:
         return normal
-    inv_two_width2 = 1.0 / (2.0 * width * width)
+    kappa = 1.0 / (width * width)
     for _ in range(NORMAL_FILTER_PASSES):
         before, after = np.ascontiguousarray(normal), np.empty_like(normal)
 
         def one_pass(start, stop, idx, before=before, after=after):
             if compiled is not None:
                 compiled.filter_normals(before, start, np.ascontiguousarray(idx, dtype=np.int64),
-                                        inv_two_width2, after[start:stop])
+                                        kappa, after[start:stop])
                 return
             near = before[idx]                                          # (b, k, 3)
             own = before[start:stop]
             c = (own[:, None, 0] * near[:, :, 0] + own[:, None, 1] * near[:, :, 1]) \
                 + own[:, None, 2] * near[:, :, 2]
-            theta = np.arccos(np.minimum(np.abs(c), 1.0))
-            w = np.where(c < 0.0, -1.0, 1.0) * np.exp(-(theta * theta) * inv_two_width2)
+            w = np.where(c < 0.0, -1.0, 1.0) * np.exp((np.abs(c) - 1.0) * kappa)
             total = np.zeros((len(idx), 3))
             for j in range(idx.shape[1]):                 # the kernel's order of the sum
                 total += w[:, j, None] * near[:, j]

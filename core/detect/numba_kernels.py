@@ -745,13 +745,13 @@ def plane_fits(points, neighbourhoods, centre, normal, residual):
 
 
 @njit
-def filter_normals(normal, start, rows, inv_two_width2, out):
+def filter_normals(normal, start, rows, kappa, out):
     """One pass of noise.filtered_normals, whose numpy path it replaces (the
-    same operations in the same order, but libm's acos and exp: the two
-    paths agree within rounding, not to the bit), for the points start ..
-    start + len(rows): out[i] the unit mean of the normals of the points
-    rows[i], each turned to the side of the point's own and weighed
-    exp(-θ² · inv_two_width2) by its angle θ to it."""
+    same operations in the same order, but libm's exp: the two paths agree
+    within rounding, not to the bit), for the points start .. start +
+    len(rows): out[i] the unit mean of the normals of the points rows[i],
+    each turned to the side of the point's own and weighed exp(kappa (cos θ
+    - 1)) by its angle θ to it."""
     b, k = rows.shape
     for i in range(b):
         p = start + i
@@ -765,10 +765,7 @@ def filter_normals(normal, start, rows, inv_two_width2, out):
             if c < 0.0:
                 s = -1.0
                 c = -c
-            if c > 1.0:
-                c = 1.0
-            theta = np.arccos(c)
-            w = s * np.exp(-(theta * theta) * inv_two_width2)
+            w = s * np.exp((c - 1.0) * kappa)
             sx += w * qx
             sy += w * qy
             sz += w * qz
