@@ -38,8 +38,8 @@ weighs the projected points' planes but moves the points as given (its
 is still above the target, the k neighbours are spread over a wider disc
 (:func:`choose_stride`).
 
-Every round, plain or crease-keeping, first filters the planes' normals by
-their neighbours' (:func:`filtered_normals`: a bilateral filter on the
+Every crease-keeping round, and every plain round but those below, first
+filters the planes' normals by their neighbours' (:func:`filtered_normals`: a bilateral filter on the
 sphere, the range weighed by the angle between two normals). The noise
 tilts a plane about as much as its neighbours' the other way, and the
 filter averages that out; a plane across a crease turns too far from the
@@ -360,7 +360,6 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     least-squares plane. The detector turns it off for the plain rounds of
     a cloud that holds two sheets (see the module's docstring).
     """
-    out = np.empty_like(points)
     n = len(points)
     k = min(k, n)  # a tiny cloud: the whole cloud is every point's neighbourhood
     known = neighbours is not None and neighbours.shape[1] >= k - 1
@@ -377,10 +376,14 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
     # fits, the filter's passes and the moves read them all).
     asked = {}
 
+    def known_rows(index):
+        # The k nearest of the points ``index``: each itself, then its k - 1
+        # nearest others.
+        return np.concatenate([index[:, None], neighbours[index, :k - 1]], axis=1)
+
     def rows(start, stop):
         if known:
-            return np.concatenate([np.arange(start, stop)[:, None], neighbours[start:stop, :k - 1]],
-                                  axis=1)
+            return known_rows(np.arange(start, stop))
         if start in asked:
             return asked[start]
         _, idx = tree.query(fitted[start:stop], k=k, workers=1)
@@ -392,7 +395,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         # The noise sample's rows, for the filter's width.
         sample = noise_sample(n)
         if known:
-            return np.concatenate([sample[:, None], neighbours[sample, :k - 1]], axis=1)
+            return known_rows(sample)
         _, idx = tree.query(fitted[sample], k=k, workers=workers if workers else 1)
         return idx.reshape(len(sample), k)
 
@@ -421,6 +424,7 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
                                                    scale, compiled,
                                                    guide=fitted if guided else None)
 
+        out = np.empty_like(points)
         blocks(weighted)
         return out
 
@@ -447,14 +451,16 @@ def filtered_normals(normal: np.ndarray, blocks, sample_rows: np.ndarray,
     filter of normals: Jones et al. 2004, Zheng et al. 2011; here the
     filtered normals only set the planes that the points move onto.
     """
-    own = np.abs(np.einsum("md,mkd->mk", normal[sample_rows[:, 0]], normal[sample_rows[:, 1:]]))
-    spread = np.median(np.arccos(np.minimum(own, 1.0)), axis=1) if own.size else np.zeros(0)
+    cosines = np.abs(np.einsum("md,mkd->mk", normal[sample_rows[:, 0]],
+                               normal[sample_rows[:, 1:]]))
+    spread = (np.median(np.arccos(np.minimum(cosines, 1.0)), axis=1) if cosines.size
+              else np.zeros(0))
     width = NORMAL_FILTER_WIDTH * float(np.median(spread)) if spread.size else 0.0
     if not width > 0.0:
         return normal
     kappa = 1.0 / (width * width)
     for _ in range(NORMAL_FILTER_PASSES):
-        before, after = np.ascontiguousarray(normal), np.empty_like(normal)
+        before, after = normal, np.empty_like(normal)
 
         def one_pass(start, stop, idx, before=before, after=after):
             if compiled is not None:
