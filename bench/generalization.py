@@ -156,7 +156,7 @@ def print_table(entries: list, scores: dict, out=sys.stdout) -> None:
             cells.append(f"{v[0]}, {v[3]:.3f} ({v[1]:.2f} / {v[2]:.2f})" if v else "–")
         print(f"| {key[0]} | {key[1]} | {cells[0]} | {cells[1]} | {both[key][3]:.3f} |", file=out)
     a, b = fold_score(entries, scores, "A"), fold_score(entries, scores, "B")
-    print(f"\nfold scores (mean of the groups' mean MCC): A {a:.3f}, B {b:.3f}", file=out)
+    print(f"\nfold scores (mean of the groups' mean MCC): A {a:.4f}, B {b:.4f}", file=out)
 
 
 def _parse_value(params: Parameters, name: str, text: str):

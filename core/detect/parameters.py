@@ -99,10 +99,10 @@ class Parameters:
     #: this multiple of σ; closer faces are one curved surface split by the
     #: clustering (see analysis.distinct_faces). Our addition; the paper
     #: counts clusters only. MCC does not see it (it decides edge or
-    #: corner), but the feature lines do: at 2, the edges' factor, the three
-    #: random boxes of the lines report chain into 14, 14 and 15 lines for
-    #: their 12 edges, against 12, 13 and 13 at 3 (docs/results.md,
-    #: Tolerances that the data cannot choose).
+    #: corner), but the feature lines do: at 2, the edges' factor, the
+    #: NH-Rep part's lines cover 0.944 of its found feature points with
+    #: precision 0.883, against 0.957 and 0.891 at 3 (docs/results.md, The
+    #: rules of ours left out again).
     corner_min_angle_factor: float = 3.0
     #: ... and an edge needs two faces further apart than this multiple of
     #: σ. Our addition: a sample beside an edge sees one face's lines smeared
@@ -170,9 +170,10 @@ class Parameters:
     exact_line_share: float = 0.2
     #: Triangles (p, p_i, p_j) whose angle at p has a sine below this are
     #: near-collinear and their normal is noise; dropped. Scale-free (§3.3 does
-    #: not treat degenerate triangles). Left out (0), the fold scores fall by
-    #: 0.002 only, but the NH-Rep part's lines lose coverage (0.781 to 0.749;
-    #: docs/results.md, Parameter ablations of issue 17).
+    #: not treat degenerate triangles). Left out (0), the fold scores move
+    #: by +0.003 and +0.002 only, but the NH-Rep part's lines lose coverage
+    #: (0.781 to 0.749, of its found feature points 0.957 to 0.925;
+    #: docs/results.md, The rules of ours left out again).
     min_triangle_sine: float = 0.17  # sin 10°
 
     # ---- agreement over neighbourhood sizes (core/detect/scale_vote.py; ours)
