@@ -568,8 +568,9 @@ def test_the_normals_filter_agrees_on_either_path():
             work(start, min(start + 5000, n), rows[start:start + 5000])
 
     _, normal, _ = local_planes(points, blocks, compiled)
-    fast = filtered_normals(normal, blocks, rows[noise_sample(n)], compiled)
-    slow = filtered_normals(normal, blocks, rows[noise_sample(n)], None)
+    sample_rows = rows[noise_sample(n)]
+    fast = filtered_normals(normal, blocks, sample_rows, compiled)
+    slow = filtered_normals(normal, blocks, sample_rows, None)
     assert np.abs(fast - slow).max() < 1e-12
     assert np.allclose(np.linalg.norm(slow, axis=1), 1.0)
     assert np.median(np.abs(np.abs((fast * normal).sum(axis=1)) - 1.0)) > 1e-4   # they turned

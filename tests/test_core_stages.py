@@ -480,8 +480,9 @@ def test_the_normals_filter_takes_the_noise_off_the_faces():
     size = (4.0, 3.0, 1.2)
     clean, _ = shapes.random_box(20000, size, seed=1)
     true = corpus._box_normals(clean, size)
-    to_faces = np.sort(np.minimum(clean, np.asarray(size) - clean), axis=1)
-    nearer = np.argsort(np.minimum(clean, np.asarray(size) - clean), axis=1)[:, :2]
+    to_each_face = np.minimum(clean, np.asarray(size) - clean)
+    to_faces = np.sort(to_each_face, axis=1)
+    nearer = np.argsort(to_each_face, axis=1)[:, :2]
     face = to_faces[:, 1] > 0.09
     edge = (to_faces[:, 1] < 0.015) & (to_faces[:, 2] > 0.09)
 
@@ -496,8 +497,9 @@ def test_the_normals_filter_takes_the_noise_off_the_faces():
         def blocks(work, rows=rows, n=n):
             work(0, n, rows)
 
-        _, planes, _ = local_planes(points, blocks, kernels.load())
-        filtered = filtered_normals(planes, blocks, rows[noise_sample(n)], kernels.load())
+        compiled = kernels.load()
+        _, planes, _ = local_planes(points, blocks, compiled)
+        filtered = filtered_normals(planes, blocks, rows[noise_sample(n)], compiled)
         before, after = (np.median(degrees(v[face], true[face])) for v in (planes, filtered))
         assert after < 0.5 * before, (percent, before, after)
 

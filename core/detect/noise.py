@@ -372,9 +372,12 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
         raise ValueError("guide needs keep_creases and the points' shape")
     # The points whose planes are fitted, and whose rows the tree gives.
     fitted = np.ascontiguousarray(guide, dtype=np.float64) if guided else points
-    # The rows the tree gave, kept for the later passes over the blocks (the
-    # fits, the filter's passes and the moves read them all).
+    # The rows the tree gave, kept where later passes over the blocks read
+    # them again (the filter's passes, the crease-keeping moves); a plain
+    # unfiltered round reads each block's rows once, and keeping them would
+    # hold N·k indices for nothing.
     asked = {}
+    again = keep_creases or filter_normals
 
     def known_rows(index):
         # The k nearest of the points ``index``: each itself, then its k - 1
@@ -388,7 +391,8 @@ def project_to_local_planes(points: np.ndarray, tree: cKDTree, k: int,
             return asked[start]
         _, idx = tree.query(fitted[start:stop], k=k, workers=1)
         idx = idx.reshape(stop - start, k)
-        asked[start] = idx
+        if again:
+            asked[start] = idx
         return idx
 
     def sample_rows():
