@@ -2,7 +2,8 @@
 #   make demo   set up .venv and run the main job on a built-in example
 #   make test   set up .venv and run the whole test suite (ruff, pytest, then the Blender matrix)
 # and the parts: make extension (zips per platform and Blender range in dist/), make test-matrix,
-# make lint (ruff only), make test-unit (pytest only).
+# make lint (ruff only), make test-unit (pytest only), make kernels (the compiled kernels ahead of
+# time, beside core/detect/kernels.py: nothing to do once built for the sources as they are).
 # Downloads are cached under .cache/ (git-ignored), so a second run fetches nothing.
 
 PYTHON311 ?= $(shell command -v python3.11 2>/dev/null || pyenv which python3.11 2>/dev/null)
@@ -12,7 +13,7 @@ STAMP     := $(VENV)/.installed
 export PIP_CACHE_DIR := $(CURDIR)/.cache/pip
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test lint test-unit test-matrix extension venv clean
+.PHONY: demo test lint test-unit test-matrix extension venv kernels clean
 
 venv: $(STAMP)
 
@@ -22,7 +23,10 @@ $(STAMP): requirements-dev.txt
 	$(PY) -m pip install -q -r requirements-dev.txt
 	@touch $@
 
-demo: $(STAMP)
+kernels: $(STAMP)
+	$(PY) tools/build_kernels.py
+
+demo: kernels
 	$(PY) tools/demo.py
 
 test: lint test-unit test-matrix
@@ -30,7 +34,7 @@ test: lint test-unit test-matrix
 lint: $(STAMP)
 	$(PY) -m ruff check .
 
-test-unit: $(STAMP)
+test-unit: kernels
 	$(PY) -m pytest
 
 extension: $(STAMP)
@@ -40,4 +44,4 @@ test-matrix: extension
 	$(PY) tools/test_matrix.py
 
 clean:
-	rm -rf build dist .pytest_cache
+	rm -rf build dist .pytest_cache core/detect/_sharp_kernels_*

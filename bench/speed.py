@@ -4,7 +4,7 @@ processes on the same files, in the same run. Prints tables; not a timed test.
     .venv/bin/python bench/speed.py [--sizes 100000,300000,1000000]
                                     [--noise light,scanner] [--method adaptive|global]
                                     [--threads N] [--scaling N] [--agreement-up-to N]
-                                    [--scales N]
+                                    [--scales N] [--kernels built|jit]
 
 The clouds: the cube with a cylindrical hole (core/evaluation/shapes.py),
 grid-sampled to about N points, with one of two noises:
@@ -17,13 +17,16 @@ grid-sampled to about N points, with one of two noises:
   spacing (0.41 spacings at 100k points, 1.3 at 1M).
 
 Each row writes its cloud once as ASCII ``.xyz`` and times two whole
-processes that read it: ``python -m core detect`` (imports, kernels from
-their cache, reading, detection, writing) and bench/pca_surface_variation.py
-(k = 16, scipy cKDTree on every core), so that the ratio does not depend on
-the machine; ``--repeat N`` keeps the fastest of N runs of each. Peak memory
-is each process's own high-water mark (bench/child_peak.py). Before the rows,
-the kernels are compiled into a fresh cache folder, and that first run's
-extra time is printed: what a user's first session pays once.
+processes that read it: ``python -m core detect`` (imports, the kernels,
+reading, detection, writing) and bench/pca_surface_variation.py (k = 16,
+scipy cKDTree on every core), so that the ratio does not depend on the
+machine; ``--repeat N`` keeps the fastest of N runs of each. Peak memory
+is each process's own high-water mark (bench/child_peak.py). The kernels
+are the ones compiled ahead of time where ``make kernels`` built them
+(tools/build_kernels.py), or with ``--kernels jit`` numba's, compiled at
+run time and read from numba's cache. Before the rows, numba's kernels are
+compiled into a fresh cache folder, and that first run's extra time is
+printed: what a first session pays once where they are not built.
 
 ``--scales N`` times the detector with its vote over N neighbourhood sizes
 (core/detect/scale_vote.py; 1, the default, is the paper's single k).
@@ -163,6 +166,9 @@ def main(argv=None) -> int:
                         help="compare compiled, numpy and reference flags up to N points")
     parser.add_argument("--scales", type=int, default=1,
                         help="neighbourhood sizes that vote (Parameters.scales; 1)")
+    parser.add_argument("--kernels", default="built", choices=("built", "jit"),
+                        help="built: the kernels compiled ahead of time where make kernels "
+                        "built them (else numba's); jit: numba's compile at run time, cached")
     parser.add_argument("--one", nargs=4, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
@@ -182,8 +188,14 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, PYTHONPATH=REPO)
         env[kernels.CACHE_ENV] = os.path.join(tmp, "kernels")
-        print(f"# first session's kernel compile: {compile_time(tmp, env, args.method):.1f} s "
-              f"(then cached; backend {kernels.backend()})", flush=True)
+        jit = dict(env, **{kernels.ENV: "jit"})
+        if args.kernels == "jit":
+            env = jit
+        backend = subprocess.run([sys.executable, "-c", "from core.detect import kernels; "
+                                  "print(kernels.backend())"], env=env, capture_output=True,
+                                 text=True).stdout.strip()
+        print(f"# kernels: {backend}; numba's first compile in a session without them built: "
+              f"{compile_time(tmp, jit, args.method):.1f} s (then cached)", flush=True)
         print("| noise | points | noise (spacings) | ours s | PCA s | ratio | ours MiB | PCA MiB |")
         print("|---|---:|---:|---:|---:|---:|---:|---:|", flush=True)
         for noise in noises:

@@ -63,7 +63,7 @@ def test_the_kernels_gauss_map_lines_equal_the_numpy_lines_exactly(k):
         lines, valid = triangle_lines(points, which, rows, k, 0.17)
         n = k * (k - 1) // 2
         got_lines, got_valid = np.empty((n, 3)), np.empty(n, dtype=bool)
-        compiled_lines = kernels.load()._lines
+        compiled_lines = kernels._compiled_jit()._lines  # a helper of numba's module
         for row, centre in enumerate(which):
             compiled_lines(points, centre, rows[row], k, 0.17, got_lines, got_valid)
             assert (got_valid == valid[row]).all()
@@ -188,7 +188,7 @@ def test_the_clusterings_arccos_is_within_one_ulp_of_libm_and_equal_on_either_pa
     assert (got == expected).mean() > 0.6
     assert unit_arccos(np.array([1.0]))[0] == 0.0
     # The kernel's scalar form, operation for operation: equal to the bit.
-    scalar = kernels.load()._unit_arccos
+    scalar = kernels._compiled_jit()._unit_arccos  # a helper of numba's module
     some = cos[::97]
     assert np.array_equal(np.array([scalar(c) for c in some]), got[::97])
 
@@ -385,6 +385,8 @@ def test_compiled_cluster_analysis_equals_numpy(case, monkeypatch):
 
 SIGNATURES_AFTER_RUNS = """
 import json
+import os
+import sys
 import numpy as np
 from core import Parameters, detect
 from core.detect import kernels
@@ -399,6 +401,7 @@ def noisy(noise):
     points, _ = shapes.cube_with_hole(spacing=0.5)
     return normalised_frame(shapes.jitter(points, noise, seed=3))
 
+os.environ[kernels.ENV] = sys.argv[1]
 compiled = kernels.load()
 loaded = signatures(compiled)
 clean, _ = shapes.cube_with_hole(spacing=0.5)
@@ -410,8 +413,19 @@ runs = [(clean, {}), (noisy(0.4), {"tuning": True}), (noisy(3.0), {}),
 found = [bool(detect(points, **options).is_feature.any()) for points, options in runs]
 added = {name: sorted(map(str, sigs - loaded[name]))
          for name, sigs in signatures(compiled).items() if sigs - loaded[name]}
-print(json.dumps({"found": found, "added": added}))
+print(json.dumps({"found": found, "added": added, "backend": kernels.backend(),
+                  "misses": getattr(compiled, "misses", [])}))
 """
+
+
+def _runs_in_a_fresh_process(mode):
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([sys.executable, "-c", SIGNATURES_AFTER_RUNS, mode],
+                          capture_output=True, text=True, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.splitlines()[-1])
+    assert all(result["found"]), result["found"]
+    return result
 
 
 def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
@@ -424,13 +438,23 @@ def test_runs_call_the_kernels_only_with_the_types_that_load_compiled():
     # noise (the projection and the strided rows), live tuning, the global
     # method, read-only, float32 and Fortran-order points. In a fresh
     # process, since this one's earlier tests have called the kernels.
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([sys.executable, "-c", SIGNATURES_AFTER_RUNS], capture_output=True,
-                          text=True, cwd=root, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads(proc.stdout.splitlines()[-1])
-    assert all(result["found"]), result["found"]
+    # These signatures are the ones that tools/build_kernels.py compiles
+    # ahead of time.
+    result = _runs_in_a_fresh_process("jit")
+    assert result["backend"].startswith("numba ") and "ahead" not in result["backend"]
     assert not result["added"], result["added"]
+
+
+def test_the_same_runs_fit_the_kernels_built_ahead_of_time():
+    # The ahead-of-time module's wrappers would read a float32 array as
+    # float64, past its end: every call is checked against the exported
+    # signatures, and one that fits none goes to numba's kernel and is
+    # counted. No kind of run makes such a call.
+    if kernels._ahead_of_time() is None:
+        pytest.skip("the kernels are not built ahead of time here (make kernels)")
+    result = _runs_in_a_fresh_process("")
+    assert result["backend"].endswith(", ahead of time"), result["backend"]
+    assert result["misses"] == []
 
 
 def test_the_warm_marker_is_named_by_all_the_kernels_sources(tmp_path, monkeypatch):
@@ -575,3 +599,86 @@ def test_the_normals_filter_agrees_on_either_path():
     assert np.allclose(np.linalg.norm(slow, axis=1), 1.0)
     assert np.median(np.abs(np.abs((fast * normal).sum(axis=1)) - 1.0)) > 1e-4   # they turned
 
+
+
+def _ahead_of_time():
+    ahead = kernels._ahead_of_time()  # a fresh instance: its misses are this test's own
+    if ahead is None:
+        pytest.skip("the kernels are not built ahead of time here (make kernels)")
+    return ahead
+
+
+def test_the_kernels_built_ahead_of_time_give_numbas_results_to_the_bit(monkeypatch):
+    # The same functions with the same options, compiled by the same LLVM
+    # for the platform's generic CPU rather than this one: the same flags,
+    # kinds, angles, k and σ, on a clean cloud, a noisy one (the
+    # refinement), a heavily noisy one (the projection's kernels), in live
+    # tuning and by the global method.
+    _ahead_of_time()
+    clean, _ = shapes.cube_with_hole(spacing=0.5)
+    cases = [(clean, {}), (_noisy_hole(0.4), {"tuning": True}), (_noisy_hole(3.0), {}),
+             (_noisy_hole(0.4), {"params": Parameters(method="global")})]
+    runs = {}
+    for mode in ("", "jit"):
+        monkeypatch.setenv(kernels.ENV, mode)
+        assert kernels.backend().endswith(", ahead of time") == (mode == "")
+        runs[mode] = [detect(points, **options) for points, options in cases]
+    for ahead, jit in zip(runs[""], runs["jit"], strict=True):
+        assert ahead.is_feature.any()
+        for field in ("is_feature", "kind", "angle", "k", "sigma"):
+            assert np.array_equal(getattr(ahead, field), getattr(jit, field)), field
+    ahead, jit = runs[""][1].tuning, runs["jit"][1].tuning
+    for field in ("base", "points", "offsets", "flips"):
+        assert np.array_equal(getattr(ahead, field), getattr(jit, field)), field
+
+
+def test_a_call_that_fits_no_signature_built_ahead_of_time_goes_to_numba():
+    # float32 points read as float64 would read past the array's end, so the
+    # check stops them: numba's kernel takes the call (compiling for the
+    # new type) and it is counted.
+    ahead = _ahead_of_time()
+    points = np.random.default_rng(2).random((50, 3))
+    low, high = np.empty(3), np.empty(3)
+    ahead.bounds(points, low, high)
+    assert ahead.misses == [] and np.array_equal(low, points.min(axis=0))
+    for odd in (points.astype(np.float32), np.asfortranarray(points), points[::2]):
+        low32, high32 = np.empty(3), np.empty(3)
+        ahead.bounds(odd, low32, high32)
+        np.testing.assert_allclose(high32, odd.max(axis=0), rtol=1e-6)
+    frozen = points.copy()
+    frozen.setflags(write=False)
+    ahead.bounds(frozen, low, high)
+    assert ahead.misses == ["bounds"] * 4
+
+
+def test_the_argument_checks_follow_numbas_types():
+    # numba types a Python int or np.int64 as int64, a float or np.float64 as
+    # float64, a bool as boolean; an np.int32 or a bool is another type.
+    number, real, flag = (kernels._argument_check(s) for s in ("int", "float", "bool"))
+    assert number(3) and number(np.int64(3)) and not number(True) and not number(np.int32(3))
+    assert not number(3.0) and real(3.0) and real(np.float64(3)) and not real(3)
+    assert not real(np.float32(3)) and flag(True) and flag(np.bool_(False)) and not flag(1)
+    rows = kernels._argument_check("<i8:2")
+    good = np.zeros((4, 3), dtype=np.int64)
+    assert rows(good) and not rows(good[:, :2]) and not rows(good.T) and not rows(good[0])
+    assert not rows(good.astype(np.int32)) and not rows(good.tolist())
+
+
+def test_a_module_built_from_other_sources_is_never_imported(monkeypatch, tmp_path):
+    # The module's name is the digest of the kernels' sources: after a change
+    # (an upgrade, an edit) the old module is passed over and numba's
+    # kernels run; a table without its module, or a module whose table is
+    # missing, loads nothing either.
+    name = kernels.ahead_of_time_name()
+    assert name is not None and name.startswith(kernels.AOT_PREFIX) and len(name) == 31
+    assert kernels.ahead_of_time_name() == name
+    monkeypatch.setattr(kernels, "kernel_sources", lambda: ["detector.py"])
+    assert kernels.ahead_of_time_name() != name
+    assert kernels._ahead_of_time() is None
+    monkeypatch.undo()
+    here = tmp_path / "detect"
+    here.mkdir()
+    (here / f"{name}.json").write_text('{"numba": "0.67.0", "kernels": {}}')
+    monkeypatch.setattr(kernels, "_HERE", str(here))
+    monkeypatch.setattr(kernels, "ahead_of_time_name", lambda: name)
+    assert kernels._ahead_of_time() is None

@@ -51,6 +51,9 @@ def test_manifest_builds_validates_and_ships_only_what_blender_needs(blender_cli
                    ".git", ".ruff_cache/", "README.md", "core/evaluation/"):
         assert not any(n.startswith(banned) for n in names), banned
     assert not any("__pycache__" in n for n in names)
+    # The dev venv's kernels built ahead of time (make kernels) are for its
+    # Python and numpy, not Blender's.
+    assert not any(os.path.basename(n).startswith("_sharp_kernels_") for n in names)
 
 
 @pytest.fixture(scope="module")

@@ -228,6 +228,8 @@ def _problems(path: str, wheels: list[str], blenders: Range) -> list[str]:
         problems.append("bundles numpy")
     if any(n.startswith("core/evaluation/") for n in names):
         problems.append("ships core/evaluation/")
+    if any(os.path.basename(n).startswith("_sharp_kernels_") for n in names):
+        problems.append("ships the dev venv's kernels built ahead of time")
     if (inside["id"], inside["version"]) != (source["id"], source["version"]):
         problems.append(f"is {inside['id']} {inside['version']}, not {source['id']} {source['version']}")
     said = (inside.get("blender_version_min"), inside.get("blender_version_max"))

@@ -11,7 +11,20 @@ and the numpy paths in core/detect/flatness.py, core/detect/clustering.py,
 core/detect/classify.py, core/detect/noise.py and core/detect/folds.py
 run. Both give the same results; tests compare them on random and real
 neighbourhoods.
-``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths.
+``SHARP_FEATURES_KERNELS=numpy`` in the environment forces the numpy paths,
+``SHARP_FEATURES_KERNELS=jit`` numba's compile at run time.
+
+Ahead of time: tools/build_kernels.py compiles the same kernels, with the
+same options, into an extension module beside this file
+(``_sharp_kernels_<digest>``, named by the digest of their sources, with
+a table of its signatures beside it; :func:`_ahead_of_time`). Where one
+for these sources and this Python is there, :func:`load` imports it and
+numba is not imported at all: a process pays 1 ms for the kernels instead
+of numba's import and its first use (0.3 to 0.6 s, docs/results.md,
+Speed), and a first session compiles nothing. Its wrappers trust the
+types they are given, so each call is checked against the signatures
+first (:class:`AheadOfTime`); a call that fits none goes to numba's
+kernel, which compiles it.
 
 numba compiles the kernels on a machine's first run (measured in
 docs/results.md, Speed) and caches the machine code, by default beside this
@@ -45,6 +58,7 @@ threads at once.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import os
 import re
@@ -61,8 +75,19 @@ CACHE_ENV = "SHARP_FEATURES_KERNEL_CACHE"
 
 #: One load at a time: the detector's helper thread, its stages and Blender's
 #: start-up load may ask at once, and two compiles side by side would only
-#: race for the same cache files.
-_LOADING = threading.Lock()
+#: race for the same cache files. Re-entrant: the ahead-of-time kernels' load
+#: may hand a call that fits none of their signatures to numba's.
+_LOADING = threading.RLock()
+
+#: The kernels that the detector calls (each run once by :func:`_try_each`),
+#: the ones that tools/build_kernels.py compiles ahead of time.
+KERNELS = ("deviation", "flat_flags", "triangle_lines", "deviation_levels", "repeated_share",
+           "plane_fits", "filter_normals", "crease_keeping_heights", "crease_keeping_moves",
+           "plane_moments", "own_sheet_rows", "cluster_labels", "cluster_merges", "grid_nearest",
+           "bounds", "cell_keys", "analyse_points")
+#: The ahead-of-time module's name: this, then 16 hex digits of the
+#: kernels' sources (:func:`ahead_of_time_name`).
+AOT_PREFIX = "_sharp_kernels_"
 
 
 #: The folder of core/: its parent is the root that a child Python imports
@@ -91,6 +116,21 @@ _NUMBA_FOLDER = re.compile(r"^detect_[0-9a-f]{40}$")
 
 @lru_cache(maxsize=1)
 def _compiled():
+    """The kernels ahead of time where they are built for these sources,
+    else numba's (:func:`_compiled_jit`)."""
+    with _LOADING:
+        ahead = _ahead_of_time()
+        if ahead is not None:
+            try:
+                _try_each(ahead)
+                return ahead
+            except Exception:  # a module that cannot run here: numba's, as without it
+                pass
+        return _compiled_jit()
+
+
+@lru_cache(maxsize=1)
+def _compiled_jit():
     with _LOADING:
         cache_dir = os.environ.get(CACHE_ENV, "").strip()
         marker = _warm_marker(cache_dir)
@@ -167,12 +207,8 @@ def _warm_marker(cache_dir: str) -> str | None:
         import numba  # the kernels' load imports it next in any case
     except Exception:  # not installed, or refusing this numpy
         return None
-    digest = hashlib.sha256(f"{numba.__version__} {sys.version} {sys.platform}".encode())
-    try:
-        for name in kernel_sources():
-            with open(os.path.join(_HERE, name), "rb") as source:
-                digest.update(name.encode() + b"\0" + source.read() + b"\0")
-    except (OSError, UnicodeDecodeError):
+    digest = _sources_digest(f"{numba.__version__} {sys.version} {sys.platform}")
+    if digest is None:
         return None
     folder = cache_dir or os.path.join(_HERE, "__pycache__")
     try:
@@ -182,6 +218,120 @@ def _warm_marker(cache_dir: str) -> str | None:
     if not os.access(folder, os.W_OK):
         return None
     return os.path.join(folder, f"sharp_features_kernels_{digest.hexdigest()[:16]}.warm")
+
+
+def _sources_digest(prefix: str):
+    """sha256 of ``prefix`` and the names and text of :func:`kernel_sources`,
+    or None where they cannot be read (imported from an archive)."""
+    digest = hashlib.sha256(prefix.encode())
+    try:
+        for name in kernel_sources():
+            with open(os.path.join(_HERE, name), "rb") as source:
+                digest.update(name.encode() + b"\0" + source.read() + b"\0")
+    except (OSError, UnicodeDecodeError):
+        return None
+    return digest
+
+
+#: The ahead-of-time module's format (the table beside it), in its digest:
+#: a module built by another format is another name, so never read.
+AOT_FORMAT = 1
+
+
+def ahead_of_time_name() -> str | None:
+    """``_sharp_kernels_<16 hex>``: the name of the ahead-of-time module that
+    holds these kernels (the digest of AOT_FORMAT and the text of
+    :func:`kernel_sources`), or None where the sources are not on disk. The
+    Python version and platform are in the module file's own suffix
+    (``.cpython-311-x86_64-linux-gnu.so``), so one name serves every build
+    of the same sources, and a module built from other sources is never
+    imported: after an upgrade a stale one is passed over, and numba's
+    kernels run."""
+    digest = _sources_digest(f"ahead of time {AOT_FORMAT}")
+    return None if digest is None else AOT_PREFIX + digest.hexdigest()[:16]
+
+
+def _ahead_of_time():
+    """The :class:`AheadOfTime` kernels of the module beside this file that
+    tools/build_kernels.py built for these sources and this Python, or None
+    where there is none (not built, built for another Python or platform,
+    or from other sources) or it does not load."""
+    name = ahead_of_time_name()
+    if name is None or not os.path.exists(os.path.join(_HERE, name + ".json")):
+        return None
+    try:
+        with open(os.path.join(_HERE, name + ".json"), encoding="utf-8") as table:
+            info = json.load(table)
+        module = importlib.import_module(f"{__package__}.{name}")
+        return AheadOfTime(module, info)
+    except (OSError, ValueError, ImportError, KeyError, AttributeError, TypeError):
+        return None
+
+
+class AheadOfTime:
+    """The kernels of an ahead-of-time module, as attributes named as in
+    numba_kernels, each called through a check of its arguments.
+
+    The module's wrappers convert what they are given as if it had the
+    types of their signature: a float32 array read as float64 reads past
+    its end. numba's dispatcher looks at the types first and compiles for
+    new ones; here a call whose arguments fit none of a kernel's signatures
+    goes to numba's kernel (:func:`_compiled_jit`), and its name is added
+    to ``misses`` (the tests hold it empty after every kind of run).
+    numba_version: the numba that compiled the module."""
+
+    def __init__(self, module, table: dict):
+        self.numba_version = str(table["numba"])
+        self.misses: list[str] = []
+        for name in KERNELS:
+            variants = tuple((getattr(module, export), tuple(_argument_check(a) for a in args))
+                             for export, args in table["kernels"][name])
+            if not variants:
+                raise KeyError(name)
+            setattr(self, name, _CheckedKernel(self, name, variants))
+
+
+class _CheckedKernel:
+    """One kernel of :class:`AheadOfTime`: its compiled variants, each with
+    a check per argument (:func:`_argument_check`)."""
+
+    def __init__(self, owner: AheadOfTime, name: str, variants: tuple):
+        self.owner, self.name, self.variants = owner, name, variants
+
+    def __call__(self, *args):
+        for function, checks in self.variants:
+            if len(args) == len(checks) and all(fits(a) for fits, a in zip(checks, args, strict=True)):
+                return function(*args)
+        self.owner.misses.append(self.name)
+        jit = _compiled_jit()
+        if jit is None:
+            raise TypeError(f"kernel {self.name}: no compiled signature fits the arguments, "
+                            "and numba is not there to compile one")
+        return getattr(jit, self.name)(*args)
+
+
+def _argument_check(spec: str):
+    """A test of one argument against a signature's ``spec`` as
+    tools/build_kernels.py writes it: ``int``, ``float`` or ``bool`` (the
+    Python or numpy scalars that numba types as int64, float64 and
+    boolean), or ``<dtype>:<ndim>`` (an array of that dtype and dimension,
+    C-contiguous, writable and aligned: numba's ``Array(..., 'C')``)."""
+    import numpy as np
+
+    scalars = {"int": (int, np.int64), "float": (float, np.float64), "bool": (bool, np.bool_)}
+    if spec in scalars:
+        kinds = scalars[spec]
+        return lambda value: type(value) in kinds
+    dtype_text, ndim_text = spec.rsplit(":", 1)
+    dtype, ndim = np.dtype(dtype_text), int(ndim_text)
+
+    def fits(value) -> bool:
+        if type(value) is not np.ndarray or value.ndim != ndim or value.dtype != dtype:
+            return False
+        flags = value.flags
+        return flags.c_contiguous and flags.writeable and flags.aligned
+
+    return fits
 
 
 def _forget_stale_kernels(folder: str) -> None:
@@ -316,8 +466,9 @@ def _try_each(k) -> None:
 
 
 def load(tick=None):
-    """The compiled kernels (the module core/detect/numba_kernels.py, its
-    machine code loaded), or None where numba is missing, fails, or is turned off.
+    """The compiled kernels (the :class:`AheadOfTime` module built for these
+    sources, or else the module core/detect/numba_kernels.py, its machine
+    code loaded), or None where numba is missing, fails, or is turned off.
     The detector calls this once on a helper thread at its start, so that
     the loading overlaps the kd-tree work, which releases the GIL.
 
@@ -325,11 +476,13 @@ def load(tick=None):
     (a first compile takes seconds, docs/results.md, In Blender), so that a
     caller's cancel check keeps its 0.2 s promise; it may raise to stop the
     wait (the loading itself goes on and is cached)."""
-    if os.environ.get(ENV, "").strip().lower() in ("numpy", "0", "off", "no"):
+    mode = os.environ.get(ENV, "").strip().lower()
+    if mode in ("numpy", "0", "off", "no"):
         return None
-    if tick is None or _compiled.cache_info().currsize:
-        return _compiled()
-    return call_polling(_compiled, tick, 0.05)
+    loader = _compiled_jit if mode == "jit" else _compiled
+    if tick is None or loader.cache_info().currsize:
+        return loader()
+    return call_polling(loader, tick, 0.05)
 
 
 def writable(array, dtype=None):
@@ -346,5 +499,9 @@ def writable(array, dtype=None):
 def backend() -> str:
     """"numba x.y" or "numpy": which implementation the detector runs."""
     k = load()
-    return f"numba {k.numba.__version__}" if k is not None else "numpy"
+    if k is None:
+        return "numpy"
+    if isinstance(k, AheadOfTime):
+        return f"numba {k.numba_version}, ahead of time"
+    return f"numba {k.numba.__version__}"
 
