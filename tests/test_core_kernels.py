@@ -678,7 +678,18 @@ def test_a_module_built_from_other_sources_is_never_imported(monkeypatch, tmp_pa
     monkeypatch.undo()
     here = tmp_path / "detect"
     here.mkdir()
-    (here / f"{name}.json").write_text('{"numba": "0.67.0", "kernels": {}}')
+    built = os.path.join(kernels._HERE, f"{name}.json")
+    table = json.load(open(built)) if os.path.exists(built) else None
+    (here / f"{name}.json").write_text('{"numba": "0.67.0", "cpu": "generic", "kernels": {}}')
     monkeypatch.setattr(kernels, "_HERE", str(here))
     monkeypatch.setattr(kernels, "ahead_of_time_name", lambda: name)
+    assert kernels._ahead_of_time() is None
+    if table is None:
+        return
+    # Built for this machine's processor, the module loads only where the
+    # processor is the same (its instructions may be missing elsewhere).
+    assert table["cpu"] in ("generic", kernels.this_cpu())
+    (here / f"{name}.json").write_text(json.dumps(table))
+    assert kernels._ahead_of_time() is not None
+    (here / f"{name}.json").write_text(json.dumps(dict(table, cpu="0123456789abcdef")))
     assert kernels._ahead_of_time() is None

@@ -18,17 +18,21 @@ What is built, for the Python that runs this script:
   the kernels' sources (kernels.ahead_of_time_name), so that a module from
   other sources is never imported.
 - ``_sharp_kernels_<digest>.json``, the table: per kernel, its exports
-  and their argument types (kernels._argument_check reads them), and the
-  numba version.
+  and their argument types (kernels._argument_check reads them), the
+  numba version and the processor it is for.
 
 The compile uses the kernels' own options: the functions they call are
 compiled by their own dispatchers, as at run time, and the exported ones
 get the options of ``numba.njit(nogil=True, error_model="numpy")`` (the
 module's wrappers release the GIL, so the detector's threads run them on
-every core). The machine code is for the platform's generic CPU, not this
-one's, so that a built module runs on any machine of its platform.
+every core). The machine code is for this machine's processor, as numba's
+own is (for the platform's generic one the kernels ran 10 % slower on
+these machines: docs/results.md, Speed), and the table names the
+processor (kernels.this_cpu), so that the module is not loaded on a machine
+whose processor differs (a clone on a shared drive); ``--portable``
+builds for the generic one, which loads anywhere.
 
-Usage: python tools/build_kernels.py [--out DIR] [--force]
+Usage: python tools/build_kernels.py [--out DIR] [--force] [--portable]
   DIR defaults to core/detect, where the detector looks for it. Without
   --force, nothing is compiled where the module for these sources and
   this Python is already in DIR. Older modules of these kernels in DIR
@@ -93,14 +97,18 @@ def built_files(out: str, name: str) -> tuple[str, str]:
     return os.path.join(out, name + suffix), os.path.join(out, name + ".json")
 
 
-def build(out: str, force: bool = False) -> str:
-    """Build the module into ``out``; returns the module's path."""
+def build(out: str, force: bool = False, portable: bool = False) -> str:
+    """Build the module into ``out``; returns the module's path. portable:
+    for the platform's generic processor, not this one."""
     name = kernels.ahead_of_time_name()
     if name is None:
         raise BuildError("the kernels' sources are not readable")
     module_path, table_path = built_files(out, name)
     if not force and os.path.exists(module_path) and os.path.exists(table_path):
-        return module_path
+        with open(table_path, encoding="utf-8") as built:
+            cpu = json.load(built).get("cpu")
+        if cpu == ("generic" if portable else kernels.this_cpu() or "generic"):
+            return module_path
     os.environ[kernels.ENV] = "jit"  # numba's kernels give the signatures
     compiled = kernels.load()
     if compiled is None:
@@ -120,6 +128,10 @@ def build(out: str, force: bool = False) -> str:
     table = {"numba": numba.__version__, "kernels": {}}
     cc = CC(name)
     cc.verbose = False
+    cpu = None if portable else kernels.this_cpu()
+    if cpu is not None:
+        cc.target_cpu = "host"
+    table["cpu"] = cpu or "generic"
     for kernel in kernels.KERNELS:
         dispatcher = getattr(compiled, kernel)
         # numba adds boundscheck=None (the default) once a kernel has compiled.
@@ -164,10 +176,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join(REPO, "core", "detect"))
     parser.add_argument("--force", action="store_true", help="compile even where it is built")
+    parser.add_argument("--portable", action="store_true",
+                        help="for the platform's generic processor (to run on other machines)")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
-        path = build(os.path.abspath(args.out), args.force)
+        path = build(os.path.abspath(args.out), args.force, args.portable)
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -251,17 +251,39 @@ def ahead_of_time_name() -> str | None:
     return None if digest is None else AOT_PREFIX + digest.hexdigest()[:16]
 
 
+def this_cpu() -> str | None:
+    """16 hex digits that name this machine's processor (its model and
+    instruction-set flags in /proc/cpuinfo), or None where they cannot be
+    read (not Linux). A module built for the processor it was built on
+    (tools/build_kernels.py without ``--portable``) is loaded only where
+    this is the same: on another, its instructions could be missing, which
+    kills the process rather than raising."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
+            text = info.read(1 << 16)
+    except OSError:
+        return None
+    lines = [line for line in text.split("\n\n")[0].splitlines()
+             if line.split(":")[0].strip() in ("vendor_id", "model name", "flags", "Features")]
+    if not lines:
+        return None
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
+
+
 def _ahead_of_time():
     """The :class:`AheadOfTime` kernels of the module beside this file that
     tools/build_kernels.py built for these sources and this Python, or None
     where there is none (not built, built for another Python or platform,
-    or from other sources) or it does not load."""
+    from other sources, or for another processor: :func:`this_cpu`) or it
+    does not load."""
     name = ahead_of_time_name()
     if name is None or not os.path.exists(os.path.join(_HERE, name + ".json")):
         return None
     try:
         with open(os.path.join(_HERE, name + ".json"), encoding="utf-8") as table:
             info = json.load(table)
+        if info["cpu"] != "generic" and info["cpu"] != this_cpu():
+            return None
         module = importlib.import_module(f"{__package__}.{name}")
         return AheadOfTime(module, info)
     except (OSError, ValueError, ImportError, KeyError, AttributeError, TypeError):
