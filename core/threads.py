@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Sequence
 
 
@@ -38,25 +37,43 @@ def worker_count(requested: int | None = None) -> int:
 
 def for_each_block(work: Callable, blocks: Sequence, workers: int | None = None) -> None:
     """work(block) for every block, on up to ``workers`` threads (see
-    :func:`worker_count`). The first exception (a Cancelled, or a bug) stops
-    new blocks from starting and is raised here."""
-    failed = threading.Event()
+    :func:`worker_count`): the calling thread and ``workers - 1`` helpers,
+    each taking the next block not yet taken. The first exception (a
+    Cancelled, or a bug) stops new blocks from starting and is raised here,
+    once every thread has stopped.
 
-    def run(block):
-        if failed.is_set():  # a cancel or an error elsewhere: no new work
-            return
-        try:
-            work(block)
-        except BaseException:
-            failed.set()
-            raise
-
-    workers = min(worker_count(workers), len(blocks))
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run, block) for block in blocks]
-            for future in futures:
-                future.result()  # re-raises Cancelled (or a bug) from a worker
-    else:
+    A run calls this about a hundred times, most of them on a few hundred
+    points, so the threads are started here rather than by a pool: a
+    ThreadPoolExecutor started one thread per worker per call and waited
+    for each to be scheduled, which on a busy machine took 1.5 ms a thread
+    (docs/results.md, Speed), and the calling thread sat idle."""
+    count = min(worker_count(workers), len(blocks))
+    if count <= 1:
         for block in blocks:
-            run(block)
+            work(block)
+        return
+    taken = iter(range(len(blocks)))
+    lock = threading.Lock()
+    failures: list[BaseException] = []
+
+    def drain():
+        while not failures:
+            with lock:
+                i = next(taken, None)
+            if i is None:
+                return
+            try:
+                work(blocks[i])
+            except BaseException as failure:  # a Cancelled, or a bug: no new work anywhere
+                failures.append(failure)
+                return
+
+    helpers = [threading.Thread(target=drain, name="sharp-features-block", daemon=True)
+               for _ in range(count - 1)]
+    for helper in helpers:
+        helper.start()
+    drain()
+    for helper in helpers:
+        helper.join()
+    if failures:
+        raise failures[0]

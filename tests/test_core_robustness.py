@@ -75,6 +75,36 @@ def test_identical_output_run_after_run_and_whatever_the_thread_count(noise, spa
             assert np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("threads", [1, 2, 8])
+def test_blocks_run_once_each_and_a_failure_stops_the_rest(threads):
+    # Every stage writes its blocks' own slices, so each block must run
+    # exactly once; a Cancelled (or a bug) in one block must reach the
+    # caller and keep the blocks not yet started from starting.
+    import threading
+    import time
+
+    from core.threads import for_each_block
+    ran, lock = [], threading.Lock()
+
+    def work(block):
+        with lock:
+            ran.append(block)
+        time.sleep(0.001)
+
+    for_each_block(work, list(range(200)), threads)
+    assert sorted(ran) == list(range(200))
+    ran.clear()
+
+    def failing(block):
+        work(block)
+        if block == 10:
+            raise KeyboardInterrupt("stop")
+
+    with pytest.raises(KeyboardInterrupt):
+        for_each_block(failing, list(range(200)), threads)
+    assert 10 in ran and len(ran) <= 10 + 1 + threads and len(set(ran)) == len(ran)
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(n=st.integers(0, 90), k=st.integers(3, 12), sigma=st.floats(0.01, 1.5),
        method=st.sampled_from(["adaptive", "global"]), seed=st.integers(0, 2 ** 16),
