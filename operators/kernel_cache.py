@@ -1,7 +1,10 @@
 """Where the compiled kernels are kept, and their loading at start-up.
 
-numba compiles core/detect/numba_kernels.py on a machine's first run (some
-seconds: docs/results.md, Speed) and caches the machine code. Its default
+Where the zip carries the kernels compiled ahead of time (linux_x64, on a
+processor with AVX2: tools/build_extension.py), the load imports them in a
+millisecond and none of what follows happens. Elsewhere numba compiles
+core/detect/numba_kernels.py on a machine's first run (some seconds:
+docs/results.md, Speed) and caches the machine code. Its default
 place, beside the module, is the extension's own folder, which Blender
 replaces at every upgrade of the extension and which may not be writable at
 all (a system repository, ``BLENDER_SYSTEM_EXTENSIONS``); then every session

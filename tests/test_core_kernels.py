@@ -693,3 +693,20 @@ def test_a_module_built_from_other_sources_is_never_imported(monkeypatch, tmp_pa
     assert kernels._ahead_of_time() is not None
     (here / f"{name}.json").write_text(json.dumps(dict(table, cpu="0123456789abcdef")))
     assert kernels._ahead_of_time() is None
+
+
+def test_a_module_for_an_instruction_set_level_loads_where_the_processor_has_it():
+    # The zips' kernels are built for x86-64-v3: a processor without its
+    # flags (AVX2, FMA, ...) runs numba's kernels instead of dying on an
+    # illegal instruction.
+    have = set()
+    for line in kernels._cpu_lines():
+        if line.startswith("flags"):
+            have.update(line.split(":", 1)[1].split())
+    if not have:
+        pytest.skip("no /proc/cpuinfo flags here")
+    some = sorted(have)[:3]
+    assert kernels._cpu_fits({"cpu": "x86-64-v3", "flags": some})
+    assert not kernels._cpu_fits({"cpu": "x86-64-v3", "flags": [*some, "no_such_flag"]})
+    assert not kernels._cpu_fits({"cpu": "x86-64-v3"})
+    assert kernels._cpu_fits({"cpu": "generic"}) and kernels._cpu_fits({"cpu": kernels.this_cpu()})

@@ -4,6 +4,8 @@ source zip that the Blender tests install, and ``make extension``'s zips,
 one per platform and Blender range, each with the wheels of the one Python
 that its Blenders embed."""
 
+import io
+import json
 import os
 import re
 import tempfile
@@ -11,6 +13,7 @@ import zipfile
 
 import pytest
 
+from core.detect import kernels
 from tools.blender_harness import build_zip, manifest, repository_listing, validate_zip, zip_manifest
 
 #: What the users of each range rely on, by the label in the zips' names:
@@ -27,9 +30,10 @@ PLATFORM_TAGS = {
     "macos_arm64": r"macosx_\d+_\d+_arm64",
     "macos_x64": r"macosx_\d+_\d+_x86_64",
 }
-#: The bundled packages: numba publishes no Intel-Mac wheels, so that zip has scipy alone.
+#: The bundled packages: numba publishes no Intel-Mac wheels, so that zip has scipy alone;
+#: the kernels compiled ahead of time are built here, for this machine's platform only.
 PACKAGES = {
-    "linux_x64": {"scipy", "numba", "llvmlite"},
+    "linux_x64": {"scipy", "numba", "llvmlite", "sharp_features_kernels"},
     "windows_x64": {"scipy", "numba", "llvmlite"},
     "macos_arm64": {"scipy", "numba", "llvmlite"},
     "macos_x64": {"scipy"},
@@ -100,6 +104,18 @@ def test_each_zip_holds_the_wheels_of_its_one_python_and_says_its_blenders(dist,
     assert "__init__.py" in names and "core/detect/detector.py" in names
     assert not any(n.startswith("core/evaluation/") for n in names)
     assert os.path.getsize(path) <= MAX_MIB * 2 ** 20, f"{os.path.getsize(path) / 2 ** 20:.1f} MiB"
+    if "sharp_features_kernels" in PACKAGES[platform]:
+        # The kernels compiled ahead of time for this range's Python and the
+        # sources as they are, at the wheel's top level with their table.
+        (inner,) = [w for w in wheels if "/sharp_features_kernels-" in w]
+        with zipfile.ZipFile(path) as outer, outer.open(inner) as wheel_file:
+            wheel = zipfile.ZipFile(io.BytesIO(wheel_file.read()))
+        name = kernels.ahead_of_time_name()
+        top = sorted(n for n in wheel.namelist() if "/" not in n)
+        assert top == [f"{name}.cpython-{abi[2:]}-x86_64-linux-gnu.so", f"{name}.json"], top
+        table = json.loads(wheel.read(f"{name}.json"))
+        assert table["cpu"] == "x86-64-v3" and "avx2" in table["flags"]
+        assert sorted(table["kernels"]) == sorted(kernels.KERNELS)
 
 
 def test_the_zips_make_one_repository_listing_without_overlaps(dist):

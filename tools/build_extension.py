@@ -21,6 +21,17 @@ version check refuses the zip of the other range. The zips are named
 same in all: the extensions platform keeps several files of one version
 that differ by platform and Blender range.
 
+The linux_x64 zips also carry the kernels compiled ahead of time
+(tools/build_kernels.py) as a wheel of their own, ``sharp_features_kernels``
+(:func:`kernel_wheel`): with it a Blender imports them in a millisecond
+instead of importing numba and compiling them once (30 s on a first
+session, then cached in the user folder). It is built here for each
+range's Python, in a venv under ``.cache/kernel-build`` with numpy 2's
+headers, whose modules import under numpy 1.19 and later too (Blender 4.2
+has 1.24.3), and for x86-64-v3 (AVX2 and FMA): a processor without them
+runs numba's kernels, as the other platforms' zips do, since this machine
+can build for its own platform only.
+
 numpy itself is never bundled: Blender's own must be the one imported. The
 wheels are downloaded once into ``.cache/wheels`` (git-ignored); a second
 build downloads nothing. The wheel, platform and version lists go into a
@@ -38,18 +49,23 @@ Usage: python tools/build_extension.py [--out dist] [--platform linux_x64 ...]
 from __future__ import annotations
 
 import argparse
+import base64
 import glob
+import hashlib
 import os
+import platform as host
 import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import zipfile
 from typing import NamedTuple
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from core.detect import kernels  # noqa: E402
 from tools.blender_harness import HarnessError, build_zip, manifest, validate_zip, zip_manifest  # noqa: E402
 
 CACHE = os.path.join(REPO, ".cache", "wheels")
@@ -68,6 +84,15 @@ PYTHONS = {
 }
 #: Packages that ship together or not at all.
 TOGETHER = ("numba", "llvmlite")
+#: The wheel of the kernels compiled ahead of time (:func:`kernel_wheel`).
+KERNEL_WHEEL = "sharp_features_kernels"
+KERNEL_BUILD = os.path.join(REPO, ".cache", "kernel-build")
+#: Besides the bundled numba, what the kernels' build venv holds: numpy 2
+#: (see the module's docstring) and a setuptools with the distutils that
+#: numba.pycc imports.
+KERNEL_BUILD_REQUIREMENTS = ("numpy==2.2.6", "setuptools==69.5.1")
+#: The processors the zips' kernels are compiled for (tools/build_kernels.py).
+KERNEL_CPU = "x86-64-v3"
 #: Blender platform -> the pip --platform tags to accept. Linux: glibc 2.28
 #: at most, Blender's own floor. macOS: pip takes macosx_12_0 as "12.0 or
 #: older"; arm64 scipy starts at 12.0 (its 14.0 builds use Accelerate and
@@ -171,6 +196,108 @@ def download_wheels(platforms: list[str], python: str) -> dict[str, list[str]]:
     return out
 
 
+def _host_platform() -> str | None:
+    """The platform of PLATFORMS that this machine builds kernels for."""
+    return "linux_x64" if sys.platform == "linux" and host.machine() == "x86_64" else None
+
+
+def _kernel_venv(python: str, numba_version: str) -> str:
+    """The Python of the kernels' build venv for ``python``, made once."""
+    from tools.test_matrix import find_python
+
+    venv = os.path.join(KERNEL_BUILD, f"venv-{python}")
+    py = os.path.join(venv, "bin", "python")
+    stamp = os.path.join(venv, ".installed")
+    wanted = "\n".join((f"numba=={numba_version}", *KERNEL_BUILD_REQUIREMENTS))
+    if os.path.exists(stamp) and open(stamp, encoding="utf-8").read() == wanted:
+        return py
+    shutil.rmtree(venv, ignore_errors=True)
+    print(f"making the kernels' build venv for Python {python}", flush=True)
+    subprocess.run([find_python(python), "-m", "venv", venv], check=True)
+    proc = subprocess.run([py, "-m", "pip", "install", "--quiet", *wanted.split("\n")],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"error: the kernels' build venv for Python {python}:\n"
+                         f"{proc.stderr[-1000:]}")
+    with open(stamp, "w", encoding="utf-8") as done:
+        done.write(wanted)
+    return py
+
+
+def _glibc_floor(module: bytes) -> int:
+    """The newest glibc 2.x symbol version that a Linux module needs (at
+    least 17, manylinux2014's)."""
+    return max([17, *(int(v) for v in re.findall(rb"GLIBC_2\.(\d+)", module))])
+
+
+def _wheel_file(files: dict[str, bytes], name: str, version: str, tag: str) -> tuple[str, bytes]:
+    """(file name, bytes) of a wheel of ``files`` (top-level names: bytes)."""
+    info = f"{name}-{version}.dist-info"
+    files = dict(files)
+    files[f"{info}/METADATA"] = (f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n"
+                                 "Summary: the kernels of sharp_features, compiled ahead of time\n"
+                                 ).encode()
+    files[f"{info}/WHEEL"] = (f"Wheel-Version: 1.0\nGenerator: tools/build_extension.py\n"
+                              f"Root-Is-Purelib: false\nTag: {tag}\n").encode()
+    record = []
+    for path, data in files.items():
+        digest = base64.urlsafe_b64encode(hashlib.sha256(data).digest()).rstrip(b"=").decode()
+        record.append(f"{path},sha256={digest},{len(data)}")
+    record.append(f"{info}/RECORD,,")
+    files[f"{info}/RECORD"] = ("\n".join(record) + "\n").encode()
+    buffer = tempfile.SpooledTemporaryFile()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as wheel:
+        for path, data in files.items():
+            entry = zipfile.ZipInfo(path, date_time=(2020, 1, 1, 0, 0, 0))
+            entry.external_attr = 0o755 << 16 if path.endswith(".so") else 0o644 << 16
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            wheel.writestr(entry, data)
+    buffer.seek(0)
+    return f"{name}-{version}-{tag}.whl", buffer.read()
+
+
+def kernel_wheel(python: str) -> str:
+    """The file name in CACHE of the wheel of the kernels compiled ahead of
+    time for ``python`` on this machine's platform, built when missing: the
+    module ``_sharp_kernels_<digest>`` and its table at the top level (the
+    extension finds them there: core/detect/kernels.py), tagged for the
+    glibc its machine code needs. Built copies are kept per digest of the
+    kernels' sources in KERNEL_BUILD, so a second build compiles nothing."""
+    name = kernels.ahead_of_time_name()
+    numba_version = dict((p, v) for p, v, _ in PYTHONS[python])["numba"]
+    kept = os.path.join(KERNEL_BUILD, f"{name}-cp{python.replace('.', '')}")
+    found = glob.glob(os.path.join(kept, f"{KERNEL_WHEEL}-*.whl"))
+    if not found:
+        py = _kernel_venv(python, numba_version)
+        with tempfile.TemporaryDirectory(prefix="sharp-kernels-") as out:
+            print(f"compiling the kernels ahead of time for Python {python}", flush=True)
+            proc = subprocess.run([py, os.path.join(REPO, "tools", "build_kernels.py"),
+                                   "--cpu", KERNEL_CPU, "--out", out, "--force"],
+                                  capture_output=True, text=True,
+                                  env={k: v for k, v in os.environ.items() if k != kernels.ENV})
+            if proc.returncode != 0:
+                raise SystemExit(f"error: the kernels' build for Python {python}:\n"
+                                 f"{proc.stdout[-1000:]}{proc.stderr[-1000:]}")
+            files = {}
+            for path in sorted(glob.glob(os.path.join(out, name + "*"))):
+                with open(path, "rb") as built:
+                    files[os.path.basename(path)] = built.read()
+        module = [data for path, data in files.items() if path.endswith(".so")]
+        if len(module) != 1 or len(files) != 2:
+            raise SystemExit(f"error: the kernels' build for Python {python} made {sorted(files)}")
+        abi = "cp" + python.replace(".", "")
+        tag = f"{abi}-{abi}-manylinux_2_{_glibc_floor(module[0])}_x86_64"
+        wheel_name, data = _wheel_file(files, KERNEL_WHEEL, manifest()["version"], tag)
+        os.makedirs(kept, exist_ok=True)
+        with open(os.path.join(kept, wheel_name + ".partial"), "wb") as partial:
+            partial.write(data)
+        os.replace(os.path.join(kept, wheel_name + ".partial"), os.path.join(kept, wheel_name))
+        found = [os.path.join(kept, wheel_name)]
+    os.makedirs(CACHE, exist_ok=True)
+    shutil.copy2(found[0], os.path.join(CACHE, os.path.basename(found[0])))
+    return os.path.basename(found[0])
+
+
 def _manifest_with(wheels: list[str], platforms: list[str], blenders: Range) -> str:
     text = open(os.path.join(REPO, "blender_manifest.toml"), encoding="utf-8").read()
     if re.search(r"^\s*(wheels|platforms|blender_version_max)\s*=", text, re.M):
@@ -255,6 +382,9 @@ def build(out: str, platforms: list[str]) -> list[str]:
     built = []
     for blenders in RANGES:
         wheels = download_wheels(platforms, blenders.python)
+        native = _host_platform()
+        if native in wheels and any(w.startswith("numba-") for w in wheels[native]):
+            wheels[native].append(kernel_wheel(blenders.python))
         staged = stage(wheels, blenders)
         try:
             # One zip per platform of the staged manifest, which lists them in platforms' order.

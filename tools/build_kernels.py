@@ -29,10 +29,12 @@ every core). The machine code is for this machine's processor, as numba's
 own is (for the platform's generic one the kernels ran 10 % slower on
 these machines: docs/results.md, Speed), and the table names the
 processor (kernels.this_cpu), so that the module is not loaded on a machine
-whose processor differs (a clone on a shared drive); ``--portable``
-builds for the generic one, which loads anywhere.
+whose processor differs (a clone on a shared drive). ``--cpu generic``
+builds for any processor of the platform, ``--cpu x86-64-v3`` (the
+zips') for those with AVX2 and FMA, as fast here as this processor's
+build, loaded where /proc/cpuinfo shows the level's flags.
 
-Usage: python tools/build_kernels.py [--out DIR] [--force] [--portable]
+Usage: python tools/build_kernels.py [--out DIR] [--force] [--cpu host|generic|x86-64-v3]
   DIR defaults to core/detect, where the detector looks for it. Without
   --force, nothing is compiled where the module for these sources and
   this Python is already in DIR. Older modules of these kernels in DIR
@@ -97,17 +99,35 @@ def built_files(out: str, name: str) -> tuple[str, str]:
     return os.path.join(out, name + suffix), os.path.join(out, name + ".json")
 
 
-def build(out: str, force: bool = False, portable: bool = False) -> str:
-    """Build the module into ``out``; returns the module's path. portable:
-    for the platform's generic processor, not this one."""
+#: The processors a build may be for, beside ``host`` (this one) and
+#: ``generic`` (any of the platform): an x86-64 level, with the flags that
+#: /proc/cpuinfo shows on a processor that has it (kernels._cpu_fits).
+CPU_LEVELS = {
+    "x86-64-v3": ("cx16", "lahf_lm", "popcnt", "pni", "ssse3", "sse4_1", "sse4_2", "avx", "avx2",
+                  "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"),
+}
+CPUS = ("host", "generic", *CPU_LEVELS)
+
+
+def _cpu_entry(cpu: str) -> str:
+    """What the table says of a build for ``cpu``: this processor's name,
+    ``generic``, or the level's name."""
+    if cpu == "host":
+        return kernels.this_cpu() or "generic"
+    return cpu
+
+
+def build(out: str, force: bool = False, cpu: str = "host") -> str:
+    """Build the module into ``out``; returns the module's path. cpu: one
+    of CPUS (``host`` where this processor cannot be named is ``generic``)."""
     name = kernels.ahead_of_time_name()
     if name is None:
         raise BuildError("the kernels' sources are not readable")
     module_path, table_path = built_files(out, name)
     if not force and os.path.exists(module_path) and os.path.exists(table_path):
         with open(table_path, encoding="utf-8") as built:
-            cpu = json.load(built).get("cpu")
-        if cpu == ("generic" if portable else kernels.this_cpu() or "generic"):
+            cpu_was = json.load(built).get("cpu")
+        if cpu_was == _cpu_entry(cpu):
             return module_path
     os.environ[kernels.ENV] = "jit"  # numba's kernels give the signatures
     compiled = kernels.load()
@@ -128,10 +148,11 @@ def build(out: str, force: bool = False, portable: bool = False) -> str:
     table = {"numba": numba.__version__, "kernels": {}}
     cc = CC(name)
     cc.verbose = False
-    cpu = None if portable else kernels.this_cpu()
-    if cpu is not None:
-        cc.target_cpu = "host"
-    table["cpu"] = cpu or "generic"
+    table["cpu"] = _cpu_entry(cpu)
+    if table["cpu"] != "generic":
+        cc.target_cpu = cpu
+    if cpu in CPU_LEVELS:
+        table["flags"] = list(CPU_LEVELS[cpu])
     for kernel in kernels.KERNELS:
         dispatcher = getattr(compiled, kernel)
         # numba adds boundscheck=None (the default) once a kernel has compiled.
@@ -176,12 +197,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join(REPO, "core", "detect"))
     parser.add_argument("--force", action="store_true", help="compile even where it is built")
-    parser.add_argument("--portable", action="store_true",
-                        help="for the platform's generic processor (to run on other machines)")
+    parser.add_argument("--cpu", default="host", choices=CPUS,
+                        help="the processor to compile for: this one (host), any of the "
+                        "platform (generic), or an instruction-set level")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
-        path = build(os.path.abspath(args.out), args.force, args.portable)
+        path = build(os.path.abspath(args.out), args.force, args.cpu)
     except BuildError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -101,7 +101,14 @@ def run(zip_path: str, refused: list[str]) -> dict:
     # The compiled kernels, from the bundled numba where the zip has it.
     kernels = importlib.import_module(ADDON + ".core.detect.kernels")
     info["kernels"] = kernels.backend()
-    if any(n.startswith("wheels/numba-") for n in names):
+    if any(n.startswith("wheels/sharp_features_kernels-") for n in names):
+        # The kernels compiled ahead of time, from their wheel: numba is then
+        # not even imported (where the processor has x86-64-v3's flags).
+        ahead = kernels._ahead_of_time()
+        info["kernels_ahead_of_time"] = ahead is not None
+        check(failures, ahead is not None and info["kernels"].endswith(", ahead of time"),
+              "the kernels' wheel loads")
+    elif any(n.startswith("wheels/numba-") for n in names):
         import numba
         check(failures, info["kernels"].startswith("numba")
               and numba.__file__.startswith(RESOURCES), "numba is the bundled wheel")

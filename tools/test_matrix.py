@@ -111,7 +111,7 @@ def main(argv=None) -> int:
         rows.append(info)
         if info["failures"]:
             print(f"--- {name} failed:\n{info.get('trace', '')}\n{proc.stderr[-1500:]}", file=sys.stderr)
-    header = (f"{'Blender':<10} {'Python':<8} {'zip':<15} {'numpy':<8} {'scipy':<8} {'kernels':<13} "
+    header = (f"{'Blender':<10} {'Python':<8} {'zip':<15} {'numpy':<8} {'scipy':<8} {'kernels':<29} "
               f"{'result':<6} {'seconds':>8}  scipy imported from")
     print(header)
     print("-" * len(header))
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
         where = os.path.relpath(r.get("scipy_path", "?"), r.get("scipy_path", "?").split("/extensions/")[0]) \
             if "/extensions/" in r.get("scipy_path", "") else r.get("scipy_path", "-")
         print(f"{r['blender']:<10} {r['python']:<8} {r['label']:<15} {r.get('numpy', '-'):<8} "
-              f"{r.get('scipy', '-'):<8} {r.get('kernels', '-'):<13} {result:<6} {r['seconds']:>8.1f}  {where}")
+              f"{r.get('scipy', '-'):<8} {r.get('kernels', '-'):<29} {result:<6} {r['seconds']:>8.1f}  {where}")
         for refused in r.get("refused", ()):
             print(f"    refused {refused['zip']}: {refused['message'] or '(no message)'}")
         for failure in r["failures"]:

@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import json
 import os
 import re
@@ -251,43 +252,77 @@ def ahead_of_time_name() -> str | None:
     return None if digest is None else AOT_PREFIX + digest.hexdigest()[:16]
 
 
-def this_cpu() -> str | None:
-    """16 hex digits that name this machine's processor (its model and
-    instruction-set flags in /proc/cpuinfo), or None where they cannot be
-    read (not Linux). A module built for the processor it was built on
-    (tools/build_kernels.py without ``--portable``) is loaded only where
-    this is the same: on another, its instructions could be missing, which
-    kills the process rather than raising."""
+def _cpu_lines() -> list[str]:
+    """The first processor's vendor, model and instruction-set flags in
+    /proc/cpuinfo, or [] where it cannot be read (not Linux)."""
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as info:
             text = info.read(1 << 16)
     except OSError:
-        return None
-    lines = [line for line in text.split("\n\n")[0].splitlines()
-             if line.split(":")[0].strip() in ("vendor_id", "model name", "flags", "Features")]
-    if not lines:
-        return None
-    return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
+        return []
+    return [line for line in text.split("\n\n")[0].splitlines()
+            if line.split(":")[0].strip() in ("vendor_id", "model name", "flags", "Features")]
+
+
+def this_cpu() -> str | None:
+    """16 hex digits that name this machine's processor (:func:`_cpu_lines`),
+    or None where it cannot be read. A module built for the processor it
+    was built on (tools/build_kernels.py's default) is loaded only where
+    this is the same: on another, its instructions could be missing, which
+    kills the process rather than raising."""
+    lines = _cpu_lines()
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16] if lines else None
+
+
+def _cpu_fits(table: dict) -> bool:
+    """Whether this processor runs the module of ``table``: built for any
+    processor of its platform (``generic``), for this one (:func:`this_cpu`),
+    or for a level of the instruction set whose flags this one has (the
+    zips' x86-64-v3: AVX2 and FMA, every x86 processor since 2013-15)."""
+    cpu = table["cpu"]
+    if cpu == "generic" or cpu == this_cpu():
+        return True
+    needs = table.get("flags")
+    if not needs:
+        return False
+    have = set()
+    for line in _cpu_lines():
+        if line.split(":")[0].strip() in ("flags", "Features"):
+            have.update(line.split(":", 1)[1].split())
+    return set(needs) <= have
 
 
 def _ahead_of_time():
-    """The :class:`AheadOfTime` kernels of the module beside this file that
-    tools/build_kernels.py built for these sources and this Python, or None
-    where there is none (not built, built for another Python or platform,
-    from other sources, or for another processor: :func:`this_cpu`) or it
-    does not load."""
+    """The :class:`AheadOfTime` kernels that tools/build_kernels.py built for
+    these sources, this Python and this processor (:func:`_cpu_fits`): the
+    module beside this file (``make kernels``), else a top-level one of
+    that name (a zip's wheel, installed into Blender's site-packages for
+    the extension: tools/build_extension.py), with its table beside it. None
+    where there is none (not built, built for another Python, platform,
+    processor or from other sources) or it does not load."""
     name = ahead_of_time_name()
-    if name is None or not os.path.exists(os.path.join(_HERE, name + ".json")):
+    if name is None:
         return None
-    try:
-        with open(os.path.join(_HERE, name + ".json"), encoding="utf-8") as table:
-            info = json.load(table)
-        if info["cpu"] != "generic" and info["cpu"] != this_cpu():
-            return None
-        module = importlib.import_module(f"{__package__}.{name}")
-        return AheadOfTime(module, info)
-    except (OSError, ValueError, ImportError, KeyError, AttributeError, TypeError):
-        return None
+    for package in (__package__, None):
+        try:
+            if package is not None:
+                folder = _HERE
+            else:
+                spec = importlib.util.find_spec(name)
+                if spec is None or not spec.origin:
+                    continue
+                folder = os.path.dirname(spec.origin)
+            if not os.path.exists(os.path.join(folder, name + ".json")):
+                continue
+            with open(os.path.join(folder, name + ".json"), encoding="utf-8") as table:
+                info = json.load(table)
+            if not _cpu_fits(info):
+                continue
+            module = importlib.import_module(f"{package}.{name}" if package else name)
+            return AheadOfTime(module, info)
+        except (OSError, ValueError, ImportError, KeyError, AttributeError, TypeError):
+            continue
+    return None
 
 
 class AheadOfTime:
