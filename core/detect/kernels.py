@@ -554,7 +554,8 @@ def writable(array, dtype=None):
 
 
 def backend() -> str:
-    """"numba x.y" or "numpy": which implementation the detector runs."""
+    """"numba x.y", "numba x.y, ahead of time" (:class:`AheadOfTime`) or
+    "numpy": which implementation the detector runs."""
     k = load()
     if k is None:
         return "numpy"
