@@ -261,11 +261,13 @@ def kernel_wheel(python: str) -> str:
     time for ``python`` on this machine's platform, built when missing: the
     module ``_sharp_kernels_<digest>`` and its table at the top level (the
     extension finds them there: core/detect/kernels.py), tagged for the
-    glibc its machine code needs. Built copies are kept per digest of the
-    kernels' sources in KERNEL_BUILD, so a second build compiles nothing."""
+    glibc its machine code needs. Built copies are kept in KERNEL_BUILD per
+    digest of the kernels' sources and of how they are built (numba, the
+    venv's pins, the processor), so a second build compiles nothing."""
     name = kernels.ahead_of_time_name()
     numba_version = dict((p, v) for p, v, _ in PYTHONS[python])["numba"]
-    kept = os.path.join(KERNEL_BUILD, f"{name}-cp{python.replace('.', '')}")
+    recipe = hashlib.sha256(repr((numba_version, KERNEL_BUILD_REQUIREMENTS, KERNEL_CPU)).encode())
+    kept = os.path.join(KERNEL_BUILD, f"{name}-cp{python.replace('.', '')}-{recipe.hexdigest()[:8]}")
     found = glob.glob(os.path.join(kept, f"{KERNEL_WHEEL}-*.whl"))
     if not found:
         py = _kernel_venv(python, numba_version)
