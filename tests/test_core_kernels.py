@@ -699,10 +699,7 @@ def test_a_module_for_an_instruction_set_level_loads_where_the_processor_has_it(
     # The zips' kernels are built for x86-64-v3: a processor without its
     # flags (AVX2, FMA, ...) runs numba's kernels instead of dying on an
     # illegal instruction.
-    have = set()
-    for line in kernels._cpu_lines():
-        if line.startswith("flags"):
-            have.update(line.split(":", 1)[1].split())
+    have = kernels._cpu_flags(kernels._cpu_lines())
     if not have:
         pytest.skip("no /proc/cpuinfo flags here")
     some = sorted(have)[:3]

@@ -124,11 +124,11 @@ def build(out: str, force: bool = False, cpu: str = "host") -> str:
     if name is None:
         raise BuildError("the kernels' sources are not readable")
     module_path, table_path = built_files(out, name)
+    entry = _cpu_entry(cpu)
     if not force and os.path.exists(module_path) and os.path.exists(table_path):
         with open(table_path, encoding="utf-8") as built:
-            cpu_was = json.load(built).get("cpu")
-        if cpu_was == _cpu_entry(cpu):
-            return module_path
+            if json.load(built).get("cpu") == entry:
+                return module_path
     os.environ[kernels.ENV] = "jit"  # numba's kernels give the signatures
     compiled = kernels.load()
     if compiled is None:
@@ -145,11 +145,10 @@ def build(out: str, force: bool = False, cpu: str = "host") -> str:
             self.release_gil = True
             self.error_model = "numpy"
 
-    table = {"numba": numba.__version__, "kernels": {}}
+    table = {"numba": numba.__version__, "cpu": entry, "kernels": {}}
     cc = CC(name)
     cc.verbose = False
-    table["cpu"] = _cpu_entry(cpu)
-    if table["cpu"] != "generic":
+    if entry != "generic":
         cc.target_cpu = cpu
     if cpu in CPU_LEVELS:
         table["flags"] = list(CPU_LEVELS[cpu])

@@ -264,64 +264,71 @@ def _cpu_lines() -> list[str]:
             if line.split(":")[0].strip() in ("vendor_id", "model name", "flags", "Features")]
 
 
-def this_cpu() -> str | None:
-    """16 hex digits that name this machine's processor (:func:`_cpu_lines`),
-    or None where it cannot be read. A module built for the processor it
-    was built on (tools/build_kernels.py's default) is loaded only where
-    this is the same: on another, its instructions could be missing, which
-    kills the process rather than raising."""
-    lines = _cpu_lines()
+def _cpu_flags(lines: list[str]) -> set[str]:
+    """The instruction-set flags of :func:`_cpu_lines`."""
+    return {flag for line in lines if line.split(":")[0].strip() in ("flags", "Features")
+            for flag in line.split(":", 1)[1].split()}
+
+
+def this_cpu(lines: list[str] | None = None) -> str | None:
+    """16 hex digits that name this machine's processor (:func:`_cpu_lines`,
+    or the ``lines`` already read), or None where it cannot be read. A
+    module built for the processor it was built on (tools/build_kernels.py's
+    default) is loaded only where this is the same: on another, its
+    instructions could be missing, which kills the process rather than
+    raising."""
+    lines = _cpu_lines() if lines is None else lines
     return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16] if lines else None
 
 
-def _cpu_fits(table: dict) -> bool:
-    """Whether this processor runs the module of ``table``: built for any
-    processor of its platform (``generic``), for this one (:func:`this_cpu`),
-    or for a level of the instruction set whose flags this one has (the
-    zips' x86-64-v3: AVX2 and FMA, every x86 processor since 2013-15)."""
+def _cpu_fits(table: dict, lines: list[str] | None = None) -> bool:
+    """Whether this processor (``lines`` of :func:`_cpu_lines`, read here
+    where not given) runs the module of ``table``: built for any processor
+    of its platform (``generic``), for this one (:func:`this_cpu`), or for a
+    level of the instruction set whose flags this one has (the zips'
+    x86-64-v3: AVX2 and FMA, every x86 processor since 2013-15)."""
+    lines = _cpu_lines() if lines is None else lines
     cpu = table["cpu"]
-    if cpu == "generic" or cpu == this_cpu():
+    if cpu == "generic" or cpu == this_cpu(lines):
         return True
     needs = table.get("flags")
-    if not needs:
-        return False
-    have = set()
-    for line in _cpu_lines():
-        if line.split(":")[0].strip() in ("flags", "Features"):
-            have.update(line.split(":", 1)[1].split())
-    return set(needs) <= have
+    return bool(needs) and set(needs) <= _cpu_flags(lines)
+
+
+def _ahead_of_time_places(name: str):
+    """(module to import, folder of its table) for each place where the
+    module ``name`` may be, in order: beside this file (``make kernels``),
+    then at the top level (a zip's wheel, installed into Blender's
+    site-packages for the extension: tools/build_extension.py). The second
+    is looked up only where the first is not taken."""
+    yield f"{__package__}.{name}", _HERE
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return
+    if spec is not None and spec.origin:
+        yield name, os.path.dirname(spec.origin)
 
 
 def _ahead_of_time():
     """The :class:`AheadOfTime` kernels that tools/build_kernels.py built for
-    these sources, this Python and this processor (:func:`_cpu_fits`): the
-    module beside this file (``make kernels``), else a top-level one of
-    that name (a zip's wheel, installed into Blender's site-packages for
-    the extension: tools/build_extension.py), with its table beside it. None
-    where there is none (not built, built for another Python, platform,
-    processor or from other sources) or it does not load."""
+    these sources, this Python and this processor (:func:`_cpu_fits`), from
+    the first of :func:`_ahead_of_time_places` that has them, with their
+    table beside them. None where there is none (not built, built for
+    another Python, platform, processor or from other sources) or it does
+    not load."""
     name = ahead_of_time_name()
     if name is None:
         return None
-    for package in (__package__, None):
+    cpu = _cpu_lines()
+    for module, folder in _ahead_of_time_places(name):
         try:
-            if package is not None:
-                folder = _HERE
-            else:
-                spec = importlib.util.find_spec(name)
-                if spec is None or not spec.origin:
-                    continue
-                folder = os.path.dirname(spec.origin)
-            if not os.path.exists(os.path.join(folder, name + ".json")):
-                continue
             with open(os.path.join(folder, name + ".json"), encoding="utf-8") as table:
                 info = json.load(table)
-            if not _cpu_fits(info):
-                continue
-            module = importlib.import_module(f"{package}.{name}" if package else name)
-            return AheadOfTime(module, info)
+            if _cpu_fits(info, cpu):
+                return AheadOfTime(importlib.import_module(module), info)
         except (OSError, ValueError, ImportError, KeyError, AttributeError, TypeError):
-            continue
+            pass
     return None
 
 
