@@ -67,6 +67,7 @@ sys.path.insert(0, REPO)
 
 from core.detect import kernels  # noqa: E402
 from tools.blender_harness import HarnessError, build_zip, manifest, validate_zip, zip_manifest  # noqa: E402
+from tools.venvs import make_venv  # noqa: E402
 
 CACHE = os.path.join(REPO, ".cache", "wheels")
 STAGE = os.path.join(REPO, "build", "extension")
@@ -203,25 +204,8 @@ def _host_platform() -> str | None:
 
 def _kernel_venv(python: str, numba_version: str) -> str:
     """The Python of the kernels' build venv for ``python``, made once."""
-    from tools.test_matrix import find_python
-
-    venv = os.path.join(KERNEL_BUILD, f"venv-{python}")
-    py = os.path.join(venv, "bin", "python")
-    stamp = os.path.join(venv, ".installed")
-    wanted = "\n".join((f"numba=={numba_version}", *KERNEL_BUILD_REQUIREMENTS))
-    if os.path.exists(stamp) and open(stamp, encoding="utf-8").read() == wanted:
-        return py
-    shutil.rmtree(venv, ignore_errors=True)
-    print(f"making the kernels' build venv for Python {python}", flush=True)
-    subprocess.run([find_python(python), "-m", "venv", venv], check=True)
-    proc = subprocess.run([py, "-m", "pip", "install", "--quiet", *wanted.split("\n")],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"error: the kernels' build venv for Python {python}:\n"
-                         f"{proc.stderr[-1000:]}")
-    with open(stamp, "w", encoding="utf-8") as done:
-        done.write(wanted)
-    return py
+    return make_venv(os.path.join(KERNEL_BUILD, f"venv-{python}"), python,
+                     (f"numba=={numba_version}", *KERNEL_BUILD_REQUIREMENTS))
 
 
 def _glibc_floor(module: bytes) -> int:

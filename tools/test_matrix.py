@@ -15,7 +15,6 @@ Usage: python tools/test_matrix.py [DIST]   (default: dist/, which make extensio
 
 from __future__ import annotations
 
-import glob
 import json
 import os
 import shutil
@@ -27,6 +26,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from tools.build_extension import RANGES, zip_stem  # noqa: E402
+from tools.venvs import make_venv  # noqa: E402
 
 MATRIX = os.path.join(REPO, ".cache", "matrix")
 
@@ -41,44 +41,16 @@ BLENDERS = (
 )
 
 
-def find_python(version: str) -> str:
-    """An interpreter of this version: pyenv's own build, else one on PATH
-    (pyenv's shims are skipped: they fail for versions not selected)."""
-    try:
-        root = subprocess.run(["pyenv", "root"], capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        root = os.path.expanduser("~/.pyenv")
-    found = sorted(glob.glob(os.path.join(root, "versions", f"{version}.*", "bin", "python")))
-    if found:
-        return found[-1]
-    on_path = shutil.which(f"python{version}")
-    if on_path and "/shims/" not in on_path:
-        return on_path
-    raise SystemExit(f"error: Python {version} not found (pyenv install {version})")
-
-
 def ensure_venv(name: str, python: str, requirements: tuple[str, ...]) -> str:
-    venv = os.path.join(MATRIX, name)
-    py = os.path.join(venv, "bin", "python")
-    stamp = os.path.join(venv, ".installed")
-    wanted = "\n".join(requirements)
-    if os.path.exists(stamp) and open(stamp).read() == wanted:
-        return py
-    shutil.rmtree(venv, ignore_errors=True)
-    subprocess.run([find_python(python), "-m", "venv", venv], check=True)
-    env = dict(os.environ, PIP_CACHE_DIR=os.path.join(REPO, ".cache", "pip"),
-               PIP_DISABLE_PIP_VERSION_CHECK="1")
-    subprocess.run([py, "-m", "pip", "install", "--quiet", *requirements], check=True, env=env)
-    # The bundled wheel must be the only scipy: drop any that came along.
-    subprocess.run([py, "-m", "pip", "uninstall", "--quiet", "--yes", "scipy"], env=env,
-                   capture_output=True)
-    probe = subprocess.run([py, "-c", "import scipy"], capture_output=True)
-    if probe.returncode == 0:
-        raise SystemExit(f"error: {name} venv has a scipy of its own")
-    with open(stamp, "w") as f:
-        f.write(wanted)
-    return py
+    def drop_scipy(py: str, env: dict) -> None:
+        # The bundled wheel must be the only scipy: drop any that came along.
+        subprocess.run([py, "-m", "pip", "uninstall", "--quiet", "--yes", "scipy"], env=env,
+                       capture_output=True)
+        probe = subprocess.run([py, "-c", "import scipy"], capture_output=True)
+        if probe.returncode == 0:
+            raise SystemExit(f"error: {name} venv has a scipy of its own")
+
+    return make_venv(os.path.join(MATRIX, name), python, requirements, drop_scipy)
 
 
 def main(argv=None) -> int:
