@@ -189,10 +189,32 @@ def choose(entries: list, base: Parameters, name: str, values: list, workers: in
         scores = evaluate(entries, params, workers)
         rows.append((value, fold_score(entries, scores, "A"), fold_score(entries, scores, "B")))
         print(f"{name} = {value}: fold A {rows[-1][1]:.3f}, fold B {rows[-1][2]:.3f}", flush=True)
-    for tuned, held, ti, hi in (("A", "B", 1, 2), ("B", "A", 2, 1)):
-        best = max(rows, key=lambda r, i=ti: r[i])
-        print(f"chosen on fold {tuned}: {name} = {best[0]} (fold {tuned} {best[ti]:.3f}); "
-              f"held out, fold {held}: {best[hi]:.3f}")
+    for fold, (value, own, held) in protocol(rows).items():
+        other = "B" if fold == "A" else "A"
+        print(f"chosen on fold {fold}: {name} = {value} (fold {fold} {own:.3f}); "
+              f"held out, fold {other}: {held:.3f}")
+    for fold, gap in held_out_gaps(rows).items():
+        print(f"fold {fold}: tuned on itself {gap[0]:.3f}, held out {gap[1]:.3f}, "
+              f"gap {gap[0] - gap[1]:.3f}")
+
+
+def protocol(rows: list) -> dict:
+    """rows: (value, fold A score, fold B score) per value tried. Per fold,
+    the value chosen on it (the first of the best), its score there and the
+    other fold's score at that value."""
+    out = {}
+    for fold, own, other in (("A", 1, 2), ("B", 2, 1)):
+        best = max(rows, key=lambda r, i=own: r[i])
+        out[fold] = (best[0], best[own], best[other])
+    return out
+
+
+def held_out_gaps(rows: list) -> dict:
+    """Issue 17's measure of tuning to the test set, per fold: (its score at
+    the value chosen on itself, its score at the value chosen on the other
+    fold). Their difference is what the fold loses by being held out."""
+    chosen = protocol(rows)
+    return {"A": (chosen["A"][1], chosen["B"][2]), "B": (chosen["B"][1], chosen["A"][2])}
 
 
 def main(argv=None) -> int:

@@ -64,3 +64,16 @@ def test_a_simulated_scan_sees_only_the_outside_and_varies_in_density():
     per_face = [int(np.isclose(hits[:, axis], value, atol=1e-5).sum())
                 for axis in range(3) for value in (0.0, 4.0)]
     assert max(per_face) > 1.3 * min(f for f in per_face if f > 0)
+
+
+def test_the_protocol_scores_each_folds_choice_on_the_other_and_each_folds_loss_held_out():
+    import generalization
+    # value, fold A, fold B: A prefers 16, B prefers 24; 20 ties 16 on A
+    # (the first of the best is chosen).
+    rows = [("16", 0.50, 0.40), ("20", 0.50, 0.44), ("24", 0.45, 0.46)]
+    chosen = generalization.protocol(rows)
+    assert chosen == {"A": ("16", 0.50, 0.40), "B": ("24", 0.46, 0.45)}
+    gaps = generalization.held_out_gaps(rows)
+    # A held out gets B's choice, 24: 0.45 against its own best 0.50.
+    assert gaps["A"] == (0.50, 0.45)
+    assert gaps["B"] == (0.46, 0.40)
