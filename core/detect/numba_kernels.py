@@ -355,8 +355,9 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
     alive (size,): work space, the clusters still active, in index order,
     so that each scan visits only them and breaks ties as a scan of all
     would (the first of equal distances). along (3, size): work space, the
-    members' lines by coordinate. D (>= size², ): work space, the distances
-    as a (size, size) matrix, so that a small cluster's rows lie together.
+    members' lines by coordinate. D (at least size² values): work space,
+    viewed as the (size, size) distance matrix, so that a small
+    component's rows lie together.
     merged (size, 3): row j gets the j-th merge (the two clusters' smallest
     members, as indices into ``members``, and its height); returns their
     count."""
@@ -371,9 +372,9 @@ def _average_linkage(lines, members, size, sigma, D, weight, alive, chain, root,
     for a in range(size):
         # Each distance once, above the diagonal, and copied below it: the
         # arccos (a root and a division per pair) is the cost, and the
-        # clustering took 20 % less than with both halves computed (the
-        # values are the same: D is symmetric to the bit, the dot product's
-        # terms being the same products added in the same order).
+        # clustering took about 10 % less than with both halves computed
+        # (the values are the same: D is symmetric to the bit, the dot
+        # product's terms being the same products added in the same order).
         x, y, z = lx[a], ly[a], lz[a]
         row = D[a, a + 1:size]
         rx, ry, rz = lx[a + 1:size], ly[a + 1:size], lz[a + 1:size]
