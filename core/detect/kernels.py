@@ -252,6 +252,17 @@ def ahead_of_time_name() -> str | None:
     return None if digest is None else AOT_PREFIX + digest.hexdigest()[:16]
 
 
+#: The /proc/cpuinfo fields that list the instruction-set flags (x86's,
+#: ARM's), and those that name the processor with them (this_cpu).
+_CPU_FLAG_FIELDS = ("flags", "Features")
+_CPU_FIELDS = ("vendor_id", "model name", *_CPU_FLAG_FIELDS)
+
+
+def _field(line: str) -> str:
+    """The field name of a /proc/cpuinfo line."""
+    return line.split(":")[0].strip()
+
+
 def _cpu_lines() -> list[str]:
     """The first processor's vendor, model and instruction-set flags in
     /proc/cpuinfo, or [] where it cannot be read (not Linux)."""
@@ -260,13 +271,12 @@ def _cpu_lines() -> list[str]:
             text = info.read(1 << 16)
     except OSError:
         return []
-    return [line for line in text.split("\n\n")[0].splitlines()
-            if line.split(":")[0].strip() in ("vendor_id", "model name", "flags", "Features")]
+    return [line for line in text.split("\n\n")[0].splitlines() if _field(line) in _CPU_FIELDS]
 
 
 def _cpu_flags(lines: list[str]) -> set[str]:
     """The instruction-set flags of :func:`_cpu_lines`."""
-    return {flag for line in lines if line.split(":")[0].strip() in ("flags", "Features")
+    return {flag for line in lines if _field(line) in _CPU_FLAG_FIELDS
             for flag in line.split(":", 1)[1].split()}
 
 
